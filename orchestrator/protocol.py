@@ -101,6 +101,8 @@ class UnitOps:
     in_offset: np.ndarray = field(default_factory=lambda: np.zeros(0))
     out_vrs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.uint32))
     out_dst: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+    #: the unit's captured log lines (FMU logger callback), quoted in UnitError
+    log_lines: list[str] = field(default_factory=list)
 
 
 @dataclass
