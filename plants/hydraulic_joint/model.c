@@ -1,0 +1,390 @@
+/*
+ * HydraulicJoint - one valve-controlled hydraulic joint of the 37-joint
+ * entertainment humanoid of seed 000 (section III-A: 600 psi hydraulics,
+ * potentiometer/LVDT position sensing, pressure transducers whose difference
+ * "roughly corresponds to the actuator force").
+ *
+ * State (SI): theta rad (m if linear), omega rad/s, chamber pressures p_a,
+ * p_b Pa (gauge), spool position s (1) and spool velocity (1/s).
+ *
+ *   spool      s'' = w_v^2 (u - s) - 2 zeta_v w_v s',  u = sat(valve_cmd)
+ *   orifices   Q = K_v o f(dp),  f(dp) = dp / (dp^2 + dp_lam^2)^(1/4)
+ *              (signed sqrt for |dp| >> dp_lam, laminar near zero drop),
+ *              K_v = Q_rated / sqrt(dp_rated), o = opening of the edge
+ *   chambers   p_a' = beta/V_a (Q_a - A_a x' + Q_chk_a)
+ *              p_b' = beta/V_b (Q_b + A_b x' + Q_chk_b)
+ *              V_a = V_dead_a + A_a x,  V_b = V_dead_b + A_b (L - x),
+ *              x = r (theta - theta_min), L = r (theta_max - theta_min)
+ *   link       J omega' = r (A_a p_a - A_b p_b) + tau_grav - b omega
+ *                         - tau_c tanh(omega/omega_c) + tau_stop
+ *
+ * Why the pressures stay in [p_t, p_s]: a chamber is connected only to supply
+ * and tank through its two metering edges (each with at least the null
+ * leakage opening o_leak), and with the signed-sqrt law both flows point back
+ * into the interval whenever the pressure leaves it, so with the piston at rest
+ * the interval is invariant. Only piston motion forced by the load (gravity,
+ * an end stop) can push a chamber out of it; the actuator manifold then
+ * behaves like one with anti-cavitation check valves (tank -> chamber) and
+ * relief check valves (chamber -> supply), modelled as the conductance
+ * K_check, which bounds the excursion to (piston flow)/K_check. No state is
+ * clipped.
+ *
+ * Numerics: fixed-step classical RK4 with n = ceil(dt/h_int) equal substeps
+ * per communication step; the stiffest mode is the chamber pressure through
+ * the laminar orifice region and the check valves (rate beta/V * dQ/dp),
+ * which the default h_int keeps well inside the RK4 stability region for the
+ * three presets of README.md. Sensor noise is drawn once per communication
+ * step from a xoshiro256** generator whose state lives in the data struct, so
+ * reset and FMU state get/set repeat bit for bit.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "ilc_model.h"
+
+#define PI 3.14159265358979323846
+
+typedef struct {
+    /* parameters */
+    double linear, J, r, theta_min, theta_max, theta0, omega0;
+    double tau_g, theta_down, b_visc, tau_coulomb, omega_coulomb;
+    double k_stop, d_stop;
+    double p_s, p_t, beta, A_a, A_b, V_dead_a, V_dead_b, C_leak, K_check;
+    double Q_rated, dp_rated, dp_lam, o_leak, f_valve, zeta_valve;
+    double theta_noise, theta_quant, force_noise, seed, h_int;
+    /* input */
+    double valve_cmd;
+    /* outputs */
+    double theta_meas, force_meas, theta_true, omega_out, p_a_out, p_b_out,
+        spool_out, force_true;
+    /* state: theta, omega, p_a, p_b, s, s_dot */
+    double x[6];
+    /* sensor noise samples of the current communication step */
+    double n_theta, n_force;
+    uint64_t rng[4];
+} HydraulicJoint;
+
+enum { TH = 0, OM = 1, PA = 2, PB = 3, SP = 4, SV = 5, NX = 6 };
+
+#define OFF(f) offsetof(HydraulicJoint, f)
+#define PAR(n, u, v, d) {#n, ILC_PARAMETER, ILC_FIXED, u, v, d, OFF(n), NULL}
+#define OUT(n, f, u, d) {n, ILC_OUTPUT, ILC_CONTINUOUS, u, 0.0, d, OFF(f), ""}
+
+static const ilc_variable variables[] = {
+    PAR(linear, "1", 0.0, "0 rotary joint (theta rad, torque r*F), 1 linear joint (theta m, r ignored)"),
+    PAR(J, "kg.m2", 0.06, "link inertia about the joint incl. reflected piston mass (kg if linear)"),
+    PAR(r, "m", 0.025, "moment arm: piston position x = r*(theta - theta_min)"),
+    PAR(theta_min, "rad", 0.0, "lower end of the joint range (piston fully retracted)"),
+    PAR(theta_max, "rad", 2.2, "upper end of the joint range (piston fully extended)"),
+    PAR(theta0, "rad", 1.0, "initial joint position"),
+    PAR(omega0, "rad/s", 0.0, "initial joint velocity"),
+    PAR(tau_g, "N.m", 2.9, "gravity torque amplitude m*g*l (constant weight in N if linear)"),
+    PAR(theta_down, "rad", -1.5707963267948966, "angle where the link hangs down: tau_grav = -tau_g*sin(theta - theta_down)"),
+    PAR(b_visc, "N.m.s/rad", 0.05, "viscous friction"),
+    PAR(tau_coulomb, "N.m", 0.3, "Coulomb friction level (seals, linkage), tanh-smoothed"),
+    PAR(omega_coulomb, "rad/s", 0.01, "velocity scale of the tanh Coulomb friction"),
+    PAR(k_stop, "N.m/rad", 2000.0, "end-stop stiffness beyond theta_min/theta_max"),
+    PAR(d_stop, "N.m.s/rad", 5.0, "end-stop damping while in contact"),
+    PAR(p_s, "Pa", 4.137e6, "supply pressure (600 psi, seed 000 sec. III-A)"),
+    PAR(p_t, "Pa", 0.0, "tank pressure"),
+    PAR(beta, "Pa", 7e8, "effective bulk modulus of oil and hoses"),
+    PAR(A_a, "m2", 2.011e-4, "piston area of chamber A (cap side)"),
+    PAR(A_b, "m2", 1.728e-4, "piston area of chamber B (rod side)"),
+    PAR(V_dead_a, "m3", 3e-6, "dead volume of chamber A at theta_min"),
+    PAR(V_dead_b, "m3", 3e-6, "dead volume of chamber B at theta_max"),
+    PAR(C_leak, "m3/s/Pa", 1e-13, "internal cross-piston leakage coefficient"),
+    PAR(K_check, "m3/s/Pa", 6.43e-10, "conductance of the anti-cavitation and relief check valves"),
+    PAR(Q_rated, "m3/s", 3.333e-5, "valve rated flow per metering edge at full opening"),
+    PAR(dp_rated, "Pa", 3.45e6, "pressure drop per metering edge at which Q_rated is rated"),
+    PAR(dp_lam, "Pa", 2e4, "laminar transition pressure drop of the orifice law"),
+    PAR(o_leak, "1", 0.005, "null leakage opening of each metering edge, fraction of full opening"),
+    PAR(f_valve, "Hz", 80.0, "spool natural frequency"),
+    PAR(zeta_valve, "1", 0.7, "spool damping ratio"),
+    PAR(theta_noise, "rad", 2e-4, "std of the position sensor noise"),
+    PAR(theta_quant, "rad", 5e-4, "position sensor quantization step (0 none)"),
+    PAR(force_noise, "N", 2.0, "std of the force transducer noise"),
+    PAR(seed, "1", 1.0, "seed of the sensor noise generator (integer value)"),
+    PAR(h_int, "s", 1e-5, "internal RK4 substep"),
+    {"valve_cmd", ILC_INPUT, ILC_CONTINUOUS, "1", 0.0,
+     "valve command, normalized, saturated to -1..1", OFF(valve_cmd), NULL},
+    OUT("theta", theta_meas, "rad", "measured joint position (noise, quantization)"),
+    OUT("force", force_meas, "N", "measured actuator force A_a*p_a - A_b*p_b with transducer noise"),
+    OUT("theta_true", theta_true, "rad", "true joint position"),
+    OUT("omega", omega_out, "rad/s", "true joint velocity"),
+    OUT("p_a", p_a_out, "Pa", "chamber A pressure"),
+    OUT("p_b", p_b_out, "Pa", "chamber B pressure"),
+    OUT("spool", spool_out, "1", "spool position, normalized"),
+    OUT("force_true", force_true, "N", "true piston force A_a*p_a - A_b*p_b"),
+};
+
+/* ---- deterministic noise: xoshiro256** seeded through splitmix64 ---- */
+
+static uint64_t rotl(uint64_t v, int k) { return (v << k) | (v >> (64 - k)); }
+
+static uint64_t rng_next(uint64_t s[4]) {
+    uint64_t result = rotl(s[1] * 5, 7) * 9, t = s[1] << 17;
+    s[2] ^= s[0];
+    s[3] ^= s[1];
+    s[1] ^= s[2];
+    s[0] ^= s[3];
+    s[2] ^= t;
+    s[3] = rotl(s[3], 45);
+    return result;
+}
+
+static void rng_seed(uint64_t s[4], uint64_t seed) {
+    for (int i = 0; i < 4; i++) {
+        uint64_t z = (seed += 0x9E3779B97F4A7C15ULL);
+        z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+        z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+        s[i] = z ^ (z >> 31);
+    }
+}
+
+/* uniform in (0, 1), never 0 so that log() below is finite */
+static double rng_uniform(uint64_t s[4]) {
+    return ((double)(rng_next(s) >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+}
+
+static double rng_gauss(uint64_t s[4]) {
+    double u1 = rng_uniform(s), u2 = rng_uniform(s);
+    return sqrt(-2.0 * log(u1)) * cos(2.0 * PI * u2);
+}
+
+/* ---- physics ---- */
+
+static double clamp(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
+static double pos(double v) { return v > 0.0 ? v : 0.0; }
+
+/* Orifice law: signed sqrt with a laminar region, finite slope 1/sqrt(dp_lam). */
+static double orifice(double dp, double dp_lam) {
+    return dp / sqrt(sqrt(dp * dp + dp_lam * dp_lam));
+}
+
+static double arm(const HydraulicJoint *m) { return m->linear != 0.0 ? 1.0 : m->r; }
+
+static double gravity(const HydraulicJoint *m, double theta) {
+    if (m->linear != 0.0) return -m->tau_g;
+    return -m->tau_g * sin(theta - m->theta_down);
+}
+
+static void derivatives(const HydraulicJoint *m, double u, const double *x, double *dx) {
+    const double r = arm(m), kv = m->Q_rated / sqrt(m->dp_rated);
+    const double theta = x[TH], omega = x[OM], pa = x[PA], pb = x[PB];
+    const double s = clamp(x[SP], -1.0, 1.0);
+    /* piston position and chamber volumes; the floor only guards against a
+     * piston driven far into an end stop, never reached in normal use */
+    const double xp = r * (theta - m->theta_min), len = r * (m->theta_max - m->theta_min);
+    const double va = fmax(m->V_dead_a + m->A_a * xp, 0.1 * m->V_dead_a);
+    const double vb = fmax(m->V_dead_b + m->A_b * (len - xp), 0.1 * m->V_dead_b);
+    const double xdot = r * omega;
+
+    /* critical-centre four-way valve: s > 0 opens P->A and B->T */
+    const double o_pa = pos(s) + m->o_leak, o_at = pos(-s) + m->o_leak;
+    const double o_pb = pos(-s) + m->o_leak, o_bt = pos(s) + m->o_leak;
+    const double q_leak = m->C_leak * (pa - pb);
+    const double qa = kv * (o_pa * orifice(m->p_s - pa, m->dp_lam) - o_at * orifice(pa - m->p_t, m->dp_lam))
+                      - q_leak + m->K_check * (pos(m->p_t - pa) - pos(pa - m->p_s));
+    const double qb = kv * (o_pb * orifice(m->p_s - pb, m->dp_lam) - o_bt * orifice(pb - m->p_t, m->dp_lam))
+                      + q_leak + m->K_check * (pos(m->p_t - pb) - pos(pb - m->p_s));
+
+    double tau = r * (m->A_a * pa - m->A_b * pb) + gravity(m, theta) - m->b_visc * omega
+                 - m->tau_coulomb * tanh(omega / m->omega_coulomb);
+    if (theta > m->theta_max)
+        tau += fmin(0.0, -m->k_stop * (theta - m->theta_max) - m->d_stop * omega);
+    else if (theta < m->theta_min)
+        tau += fmax(0.0, -m->k_stop * (theta - m->theta_min) - m->d_stop * omega);
+
+    const double wv = 2.0 * PI * m->f_valve;
+    dx[TH] = omega;
+    dx[OM] = tau / m->J;
+    dx[PA] = m->beta / va * (qa - m->A_a * xdot);
+    dx[PB] = m->beta / vb * (qb + m->A_b * xdot);
+    dx[SP] = x[SV];
+    dx[SV] = wv * wv * (u - x[SP]) - 2.0 * m->zeta_valve * wv * x[SV];
+}
+
+static void rk4(const HydraulicJoint *m, double u, double *x, double h) {
+    double k1[NX], k2[NX], k3[NX], k4[NX], y[NX];
+    int i;
+    derivatives(m, u, x, k1);
+    for (i = 0; i < NX; i++) y[i] = x[i] + 0.5 * h * k1[i];
+    derivatives(m, u, y, k2);
+    for (i = 0; i < NX; i++) y[i] = x[i] + 0.5 * h * k2[i];
+    derivatives(m, u, y, k3);
+    for (i = 0; i < NX; i++) y[i] = x[i] + h * k3[i];
+    derivatives(m, u, y, k4);
+    for (i = 0; i < NX; i++) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+static void draw_noise(HydraulicJoint *m) {
+    m->n_theta = m->theta_noise * rng_gauss(m->rng);
+    m->n_force = m->force_noise * rng_gauss(m->rng);
+}
+
+static void outputs(void *data) {
+    HydraulicJoint *m = (HydraulicJoint *)data;
+    double th = m->x[TH] + m->n_theta;
+    if (m->theta_quant > 0.0) th = m->theta_quant * floor(th / m->theta_quant + 0.5);
+    m->theta_meas = th;
+    m->force_true = m->A_a * m->x[PA] - m->A_b * m->x[PB];
+    m->force_meas = m->force_true + m->n_force;
+    m->theta_true = m->x[TH];
+    m->omega_out = m->x[OM];
+    m->p_a_out = m->x[PA];
+    m->p_b_out = m->x[PB];
+    m->spool_out = m->x[SP];
+}
+
+/* ---- parameter validation ---- */
+
+typedef struct {
+    const char *name;
+    double value;
+} named;
+
+static int check_positive(const ilc_logger *log, const named *p, size_t n) {
+    for (size_t i = 0; i < n; i++) {
+        if (!(p[i].value > 0.0) || !isfinite(p[i].value)) {
+            log->log(log->env, 2, "HydraulicJoint: parameter %s = %g must be finite and > 0",
+                     p[i].name, p[i].value);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static int check_nonnegative(const ilc_logger *log, const named *p, size_t n) {
+    for (size_t i = 0; i < n; i++) {
+        if (!(p[i].value >= 0.0) || !isfinite(p[i].value)) {
+            log->log(log->env, 2, "HydraulicJoint: parameter %s = %g must be finite and >= 0",
+                     p[i].name, p[i].value);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+#define FAIL(...) do { log->log(log->env, 2, __VA_ARGS__); return 1; } while (0)
+
+static int initialize(void *data, const ilc_logger *log) {
+    HydraulicJoint *m = (HydraulicJoint *)data;
+    const named positive[] = {
+        {"J", m->J}, {"beta", m->beta}, {"A_a", m->A_a}, {"A_b", m->A_b},
+        {"V_dead_a", m->V_dead_a}, {"V_dead_b", m->V_dead_b}, {"Q_rated", m->Q_rated},
+        {"dp_rated", m->dp_rated}, {"dp_lam", m->dp_lam}, {"omega_coulomb", m->omega_coulomb},
+        {"f_valve", m->f_valve}, {"zeta_valve", m->zeta_valve}, {"h_int", m->h_int},
+        {"p_s", m->p_s},
+    };
+    const named nonneg[] = {
+        {"b_visc", m->b_visc}, {"tau_coulomb", m->tau_coulomb}, {"k_stop", m->k_stop},
+        {"d_stop", m->d_stop}, {"C_leak", m->C_leak}, {"K_check", m->K_check},
+        {"o_leak", m->o_leak}, {"theta_noise", m->theta_noise}, {"theta_quant", m->theta_quant},
+        {"force_noise", m->force_noise}, {"seed", m->seed},
+    };
+    if (check_positive(log, positive, sizeof positive / sizeof positive[0])) return 1;
+    if (check_nonnegative(log, nonneg, sizeof nonneg / sizeof nonneg[0])) return 1;
+    if (m->linear != 0.0 && m->linear != 1.0)
+        FAIL("HydraulicJoint: parameter linear = %g must be 0 or 1", m->linear);
+    if (m->linear == 0.0 && (!(m->r > 0.0) || !isfinite(m->r)))
+        FAIL("HydraulicJoint: parameter r = %g must be finite and > 0 for a rotary joint", m->r);
+    if (!isfinite(m->p_t) || !(m->p_s > m->p_t))
+        FAIL("HydraulicJoint: parameter p_s = %g must exceed p_t = %g", m->p_s, m->p_t);
+    if (!isfinite(m->theta_min) || !isfinite(m->theta_max) || !(m->theta_max > m->theta_min))
+        FAIL("HydraulicJoint: parameter theta_max = %g must exceed theta_min = %g",
+                    m->theta_max, m->theta_min);
+    if (!isfinite(m->theta0) || m->theta0 < m->theta_min || m->theta0 > m->theta_max)
+        FAIL("HydraulicJoint: parameter theta0 = %g must lie in [theta_min, theta_max], theta_min = %g",
+                    m->theta0, m->theta_min);
+    if (!isfinite(m->omega0) || !isfinite(m->tau_g) || !isfinite(m->theta_down))
+        FAIL("HydraulicJoint: parameters omega0 = %g and tau_g = %g (and theta_down) must be finite",
+                    m->omega0, m->tau_g);
+    if (m->seed != floor(m->seed) || m->seed > 9007199254740992.0)
+        FAIL("HydraulicJoint: parameter seed = %g must be an integer in [0, 2^53]", m->seed);
+
+    /* Explicit RK4 is stable for real eigenvalues down to about -2.78/h and
+     * imaginary ones up to 2.83/h; refuse parameter sets whose fastest modes
+     * would leave that region rather than produce garbage or NaN later. */
+    {
+        const double h = m->h_int, ra = arm(m), kv = m->Q_rated / sqrt(m->dp_rated);
+        const double vmin = fmin(m->V_dead_a, m->V_dead_b);
+        const double g_orf = kv * (1.0 + 2.0 * m->o_leak) / sqrt(m->dp_lam);
+        const double lam_orf = m->beta / vmin * g_orf, lam_chk = m->beta / vmin * m->K_check;
+        const double lam_leak = m->beta / vmin * 2.0 * m->C_leak;
+        const double k_hyd = ra * ra * m->beta * fmax(m->A_a * m->A_a / m->V_dead_a, m->A_b * m->A_b / m->V_dead_b);
+        const double w_mech = sqrt((k_hyd + m->k_stop) / m->J);
+        const double lam_damp = (m->b_visc + m->d_stop + m->tau_coulomb / m->omega_coulomb) / m->J;
+        const double w_valve = 2.0 * PI * m->f_valve * (m->zeta_valve + 1.0);
+        if ((lam_orf + lam_chk + lam_leak) * h > 2.5)
+            FAIL("HydraulicJoint: h_int = %g s too large for the pressure dynamics (beta/V_dead*(K_check + "
+                 "orifice slope Q_rated/sqrt(dp_rated*dp_lam)) = %g 1/s); lower h_int, K_check or raise dp_lam",
+                 h, lam_orf + lam_chk + lam_leak);
+        if (w_mech * h > 2.5)
+            FAIL("HydraulicJoint: h_int = %g s too large for the mechanical mode sqrt((k_stop + hydraulic "
+                 "stiffness)/J) = %g rad/s; lower h_int or k_stop, or check J", h, w_mech);
+        if (lam_damp * h > 2.5)
+            FAIL("HydraulicJoint: h_int = %g s too large for the damping (b_visc + d_stop + "
+                 "tau_coulomb/omega_coulomb)/J = %g 1/s; lower h_int or raise omega_coulomb", h, lam_damp);
+        if (w_valve * h > 2.5)
+            FAIL("HydraulicJoint: h_int = %g s too large for the spool dynamics (f_valve = %g Hz)", h, m->f_valve);
+    }
+
+    /* Start holding the load: chamber pressures around mid-supply whose piston
+     * force balances gravity at theta0 (so a run does not begin with a drop). */
+    const double r = arm(m), pc = 0.5 * (m->p_s + m->p_t);
+    const double f_req = -gravity(m, m->theta0) / r;
+    const double d = (f_req - (m->A_a - m->A_b) * pc) / (m->A_a + m->A_b);
+    m->x[TH] = m->theta0;
+    m->x[OM] = m->omega0;
+    m->x[PA] = clamp(pc + d, m->p_t, m->p_s);
+    m->x[PB] = clamp(pc - d, m->p_t, m->p_s);
+    m->x[SP] = 0.0;
+    m->x[SV] = 0.0;
+    rng_seed(m->rng, (uint64_t)m->seed);
+    draw_noise(m);
+    outputs(m);
+    return 0;
+}
+
+static int step(void *data, double t, double dt, const ilc_logger *log) {
+    HydraulicJoint *m = (HydraulicJoint *)data;
+    if (isnan(m->valve_cmd)) {
+        log->log(log->env, 2, "HydraulicJoint: input valve_cmd is NaN at t = %g s", t);
+        return 1;
+    }
+    if (!(dt > 0.0) || !isfinite(dt)) {
+        log->log(log->env, 2, "HydraulicJoint: step size %g s at t = %g s must be finite and > 0", dt, t);
+        return 1;
+    }
+    const double u = clamp(m->valve_cmd, -1.0, 1.0);
+    const double nsub = ceil(dt / m->h_int * (1.0 - 1e-12));
+    const double h = dt / nsub;
+    double x[NX];
+    memcpy(x, m->x, sizeof x);
+    for (double k = 0; k < nsub; k++) rk4(m, u, x, h);
+    for (int i = 0; i < NX; i++) {
+        if (!isfinite(x[i])) {
+            log->log(log->env, 2,
+                     "HydraulicJoint: non-finite state %d at t = %g s (h_int = %g s too large for these parameters?)",
+                     i, t + dt, m->h_int);
+            return 1;
+        }
+    }
+    memcpy(m->x, x, sizeof x);
+    draw_noise(m);
+    outputs(m);
+    return 0;
+}
+
+const ilc_model ILC_MODEL = {
+    "HydraulicJoint",
+    "Servo valve, double-acting cylinder at 600 psi and link of one humanoid joint (seed 000, sec. III-A)",
+    sizeof(HydraulicJoint),
+    variables,
+    sizeof variables / sizeof variables[0],
+    1e-3,
+    initialize,
+    outputs,
+    step,
+};
