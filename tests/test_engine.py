@@ -433,3 +433,165 @@ def test_replaced_player_table_is_used(mocks):
 def test_binding_from_slave_rejects_non_slaves():
     with pytest.raises(TypeError, match="FMU2Slave or FMU3Slave"):
         binding_from_slave(object())
+
+
+# -- real FMUs (the built-in HydraulicJoint and ValveController) -------------------------
+
+_FMI2_LOGS: dict[str, list[str]] = {}
+
+
+def _fmi2_router(env, instance, status, category, message):
+    _FMI2_LOGS.setdefault(instance.decode(), []).append(message.decode())
+
+
+class RealFmu:
+    """One built-in FMU instance through fmpy, its log captured (as the
+    orchestrator does), reset by restoring the state taken after init."""
+
+    def __init__(self, path, name, start):
+        import fmpy
+        self.md = md = fmpy.read_model_description(str(path))
+        self.version = int(md.fmiVersion[0])
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.name, self.log_lines = name, []
+        unzip = fmpy.extract(str(path))
+        kw = dict(guid=md.guid, unzipDirectory=unzip, instanceName=name,
+                  modelIdentifier=md.coSimulation.modelIdentifier)
+        lines = self.log_lines
+        if self.version == 2:
+            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                                   fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                                   calloc, free)
+            from fmpy.logging import addLoggerProxy
+
+            # fmpy's addLoggerProxy keeps ONE Python logger for all FMI 2
+            # instances (the last registered): route by instance name instead
+            _FMI2_LOGS[name] = lines
+            logger = _fmi2_router
+            cb = fmi2CallbackFunctions()
+            cb.logger = fmi2CallbackLoggerTYPE(logger)
+            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(ctypes.byref(cb))
+            self._keep = (cb, logger)
+            self.slave = s = FMU2Slave(**kw)
+            s.instantiate(callbacks=cb, loggingOn=True)
+            s.setupExperiment(startTime=0.0)
+            s.setReal([self.vr[k] for k in start], list(start.values()))
+        else:
+            from fmpy.fmi3 import FMU3Slave
+
+            def logger(env, status, category, message):
+                lines.append(message.decode())
+            self._keep = (logger,)
+            self.slave = s = FMU3Slave(**kw)
+            s.instantiate(loggingOn=True, logMessage=logger)
+            s.setFloat64([self.vr[k] for k in start], list(start.values()))
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        self.state = s.getFMUstate() if self.version == 2 else s.getFMUState()
+
+    def reset(self):
+        s = self.slave
+        (s.setFMUstate if self.version == 2 else s.setFMUState)(self.state)
+
+    def close(self):
+        self.slave.terminate()
+        self.slave.freeInstance()
+
+
+@pytest.fixture
+def real_fmus():
+    opened = []
+    yield opened
+    for f in opened:
+        f.close()
+
+
+def humanoid_program(builtin_fmus, opened, version, n_joints, seconds, table=None):
+    """n joints + n valve controllers at 1 kHz, commands at 120 Hz (the
+    humanoid's lower level), joints' position, force and valve command
+    recorded at 1 kHz and the commands at 120 Hz."""
+    paths = {m: builtin_fmus[(m, version)] for m in ("HydraulicJoint", "ValveController")}
+    n_ticks = int(round(seconds * 3000))
+    sig = np.zeros(4 * n_joints)        # per joint: theta_c, theta, force, valve_cmd
+    units, fmus = [], []
+    for kind in ("HydraulicJoint", "ValveController"):
+        for j in range(n_joints):
+            fu = RealFmu(paths[kind], f"{kind}{j}",
+                         {"seed": j + 1.0} if kind == "HydraulicJoint" else {})
+            fmus.append(fu)
+            opened.append(fu)
+            vr = fu.vr
+            if kind == "HydraulicJoint":
+                ins, src, outs, dst = ["valve_cmd"], [4 * j + 3], ["theta", "force"], \
+                    [4 * j + 1, 4 * j + 2]
+            else:
+                ins, src, outs, dst = ["theta_c", "theta", "force"], \
+                    [4 * j, 4 * j + 1, 4 * j + 2], ["valve_cmd"], [4 * j + 3]
+            units.append(UnitOps(fu.name, P1000, 1e-3, binding=binding_from_slave(fu.slave),
+                                 in_vrs=np.array([vr[p] for p in ins], np.uint32),
+                                 in_src=np.array(src), in_gain=np.ones(len(ins)),
+                                 in_offset=np.zeros(len(ins)),
+                                 out_vrs=np.array([vr[p] for p in outs], np.uint32),
+                                 out_dst=np.array(dst), log_lines=fu.log_lines))
+    if table is None:
+        t = np.arange(int(seconds * 120) + 1)[:, None] / 120
+        table = 1.0 + 0.3 * np.sin(2 * np.pi * t * (1 + np.arange(n_joints)[None, :]))
+    table = np.ascontiguousarray(table)
+    recs = [RecorderOps("r1000", P1000, np.arange(4 * n_joints), np.zeros((n_ticks // 3, 4 * n_joints))),
+            RecorderOps("r120", P120, 4 * np.arange(n_joints), np.zeros((n_ticks // 25 + 1, n_joints)))]
+    prog = Program(BASE, n_ticks, sig, units, [PlayerOps("theta_c", P120, table,
+                                                         4 * np.arange(n_joints))], recs)
+    return prog, fmus
+
+
+@pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
+def test_real_fmus_compiled_equals_reference(builtin_fmus, real_fmus, version):
+    prog_c, fmus_c = humanoid_program(builtin_fmus, real_fmus, version, 2, 0.3)
+    eng = Engine(prog_c)
+    eng.run(0, 450)
+    eng.run(450, prog_c.n_ticks)
+    rec_c = recordings(eng, prog_c)
+    prog_r, _ = humanoid_program(builtin_fmus, real_fmus, version, 2, 0.3)
+    ref = ReferenceEngine(prog_r)
+    ref.run(0, prog_r.n_ticks)
+    for a, b in zip(rec_c, recordings(ref, prog_r)):
+        assert np.array_equal(a, b)
+    theta = rec_c[0][:, 1]
+    # the valve loop moves the joint from theta0 = 1.0 rad towards the command
+    assert np.ptp(theta) > 0.01 and np.all(np.abs(rec_c[0][:, 3]) <= 1.0)
+    # a trial rerun after the FMUs' reset is bit-identical
+    for f in fmus_c:
+        f.reset()
+    eng.reset_counters()
+    eng.run(0, prog_c.n_ticks)
+    for a, b in zip(rec_c, recordings(eng, prog_c)):
+        assert np.array_equal(a, b)
+
+
+@pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
+def test_real_fmu_error_mid_trial(builtin_fmus, real_fmus, version):
+    """A non-finite command reaching a joint's input makes SetReal return
+    Error at t = 0.1 s: UnitError names the unit, time, status and quotes the
+    FMU's log; the 1 kHz rows up to 0.1 s are kept."""
+    prog, _ = humanoid_program(builtin_fmus, real_fmus, version, 1, 0.2)
+    ctrl = prog.units[1]
+    ctrl.in_gain = np.array([1.0, 1.0, 1.0])
+    # feed the command straight into the joint's valve input from t = 0.1 s on:
+    # the controller output slot is overwritten by a player with NaN rows
+    table = np.zeros((25, 1))
+    table[12:] = np.nan                 # rows at 120 Hz: 12/120 s = 0.1 s
+    prog.players.append(PlayerOps("bad", P120, table, np.array([3])))
+    prog.units.pop(1)                   # no controller writes slot 3 any more
+    eng = Engine(prog)
+    with pytest.raises(UnitError) as info:
+        eng.run(0, prog.n_ticks)
+    err = info.value
+    assert err.unit == "HydraulicJoint0"
+    assert err.call == ("fmi2SetReal" if version == 2 else "fmi3SetFloat64")
+    assert err.status == f"fmi{version}Error"
+    assert err.time == 0.1
+    assert any("non-finite" in line and "valve_cmd" in line for line in err.log), err.log
+    assert eng.rows_recorded(0) == 100          # t = 0 .. 0.099 s
+    assert np.all(np.isfinite(prog.recorders[0].buffer[:100, 1]))

@@ -1,0 +1,263 @@
+"""The benchmark case shared by the bench scripts: N HydraulicJoint + N
+ValveController FMU instances at 1 kHz, N position-command channels at 120 Hz.
+
+Wiring (the humanoid's lower level, seed 000 sec. III-B, eq. (1))::
+
+    command table (120 Hz, held) --theta_c--> ValveController[j]
+    HydraulicJoint[j].theta, .force  --------> ValveController[j].theta, .force
+    ValveController[j].valve_cmd ------------> HydraulicJoint[j].valve_cmd
+
+Execution order per 1 kHz step: all joints (no direct feedthrough), then all
+controllers; so a joint's valve command is the controller output of the
+previous step (one 1 ms tick of loop latency, as in the protocol's phase 2).
+Every joint's position and command are recorded at 1 kHz.
+
+All joints use the FMU's default parameters (the elbow preset) and the same
+seed; the command of joint j is a smooth sinusoid around the default start
+position ``theta0`` = 1.0 rad with amplitude 0.3 rad and period 2 + j/10 s, so
+each joint moves differently. The FMU cost does not depend on these choices
+(fixed internal RK4 substeps).
+
+The FMUs come from ``--fmu-dir`` (any ``HydraulicJoint*.fmu`` /
+``ValveController*.fmu`` in it with the requested FMI version) or the
+built-in FMU build of ``fmus/``.
+"""
+from __future__ import annotations
+
+import glob
+import os
+import sys
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from orchestrator.engine import Engine, binding_from_slave  # noqa: E402
+from orchestrator.protocol import PlayerOps, Program, RecorderOps, UnitOps  # noqa: E402
+
+JOINT, CTRL = "HydraulicJoint", "ValveController"
+UNIT_RATE, CMD_RATE = Fraction(1000), Fraction(120)
+BASE = Fraction(3000)                    # lcm(1000, 120) Hz
+UNIT_TICKS, CMD_TICKS = int(BASE / UNIT_RATE), int(BASE / CMD_RATE)   # 3, 25
+H = 1.0 / 1000                           # communication step, s
+JOINT_OUT = ["theta", "force"]           # joint outputs fed to the controller
+CTRL_IN = ["theta_c", "theta", "force"]  # reference first, then the measurements
+
+
+@dataclass
+class FmuFile:
+    path: Path
+    version: int
+    guid: str
+    model_identifier: str
+    vr: dict[str, int]
+    unzip: str
+
+    def library(self) -> str:
+        plat = "x86_64-linux" if self.version == 3 else "linux64"
+        return os.path.join(self.unzip, "binaries", plat, self.model_identifier + ".so")
+
+    def resources(self) -> str:
+        res = os.path.join(self.unzip, "resources")
+        return res if self.version == 3 else Path(res).as_uri()
+
+
+def _fmu_file(path: Path, tmp: str) -> FmuFile:
+    from fmpy import read_model_description
+    md = read_model_description(str(path))
+    unzip = tempfile.mkdtemp(prefix=path.stem + "_", dir=tmp)
+    with zipfile.ZipFile(path) as z:
+        z.extractall(unzip)
+    return FmuFile(path, int(md.fmiVersion.split(".")[0]), md.guid,
+                   md.coSimulation.modelIdentifier,
+                   {v.name: v.valueReference for v in md.modelVariables}, unzip)
+
+
+def find_fmus(fmu_dir: str | None, version: int, tmp: str) -> tuple[FmuFile, FmuFile]:
+    """The joint and controller FMUs for FMI ``version`` (2 or 3), unzipped into tmp."""
+    from fmpy import read_model_description
+    candidates: list[str] = []
+    if fmu_dir:
+        candidates = glob.glob(os.path.join(fmu_dir, "**", "*.fmu"), recursive=True)
+    else:
+        candidates = _builtin_fmus(version)
+    found = {}
+    for c in candidates:
+        try:
+            md = read_model_description(c)
+        except Exception:  # noqa: BLE001 - skip what is not an FMU
+            continue
+        if md.coSimulation and int(md.fmiVersion.split(".")[0]) == version:
+            found.setdefault(md.coSimulation.modelIdentifier, Path(c))
+    missing = [m for m in (JOINT, CTRL) if m not in found]
+    if missing:
+        raise SystemExit(f"FMI {version} FMU(s) {missing} not found "
+                         f"({'in ' + fmu_dir if fmu_dir else 'in the built-in build'}); "
+                         f"build them (cosim build-fmus --out DIR) and pass --fmu-dir DIR")
+    return _fmu_file(found[JOINT], tmp), _fmu_file(found[CTRL], tmp)
+
+
+def _builtin_fmus(version: int) -> list[str]:
+    """The built-in FMUs, built on demand by ``fmus.build`` (cached)."""
+    from fmus.build import builtin_fmu
+    return [str(builtin_fmu(name, version)) for name in (JOINT, CTRL)]
+
+
+def command_table(n_joints: int, seconds: float) -> np.ndarray:
+    """Position commands at 120 Hz, rad: (rows, n_joints), C-contiguous."""
+    rows = int(seconds * 120) + 1
+    t = np.arange(rows)[:, None] / 120.0
+    period = 2.0 + np.arange(n_joints)[None, :] / 10.0
+    return np.ascontiguousarray(1.0 + 0.3 * np.sin(2 * np.pi * t / period))
+
+
+class Slaves:
+    """N joint and N controller fmpy slaves, instantiated and initialized."""
+
+    def __init__(self, joint: FmuFile, ctrl: FmuFile, n: int):
+        self.joint_file, self.ctrl_file = joint, ctrl
+        self.joints = [self._make(joint, f"joint{j}") for j in range(n)]
+        self.ctrls = [self._make(ctrl, f"ctrl{j}") for j in range(n)]
+        self.states = None
+
+    @staticmethod
+    def _make(f: FmuFile, name: str):
+        if f.version == 2:
+            from fmpy.fmi2 import FMU2Slave as Slave
+        else:
+            from fmpy.fmi3 import FMU3Slave as Slave
+        s = Slave(guid=f.guid, unzipDirectory=f.unzip, modelIdentifier=f.model_identifier,
+                  instanceName=name)
+        s.instantiate()
+        if f.version == 2:
+            s.setupExperiment(startTime=0.0)
+        s.enterInitializationMode()
+        s.exitInitializationMode()
+        return s
+
+    def all(self):
+        return self.joints + self.ctrls
+
+    def snapshot(self):
+        self.states = [s.getFMUstate() if self.joint_file.version == 2 else s.getFMUState()
+                       for s in self.all()]
+
+    def restore(self):
+        for s, st in zip(self.all(), self.states):
+            (s.setFMUstate if self.joint_file.version == 2 else s.setFMUState)(st)
+
+    def close(self):
+        for s in self.all():
+            try:
+                s.terminate()
+                s.freeInstance()
+            except Exception:  # noqa: BLE001 - closing a bench
+                pass
+
+
+def build_program(slaves: Slaves, table: np.ndarray, seconds: float) -> Program:
+    """The engine program of the case, signals laid out per joint j:
+    ``[theta_c, theta, force, valve_cmd]`` at slots ``4j .. 4j+3``."""
+    n = len(slaves.joints)
+    n_ticks = int(round(seconds * 3000))
+    sig = np.zeros(4 * n)
+    jv, cv = slaves.joint_file.vr, slaves.ctrl_file.vr
+    units = []
+    for j, s in enumerate(slaves.joints):
+        units.append(UnitOps(
+            f"joint{j}", UNIT_TICKS, H, binding=binding_from_slave(s),
+            in_vrs=np.array([jv["valve_cmd"]], np.uint32), in_src=np.array([4 * j + 3]),
+            in_gain=np.ones(1), in_offset=np.zeros(1),
+            out_vrs=np.array([jv[p] for p in JOINT_OUT], np.uint32),
+            out_dst=np.array([4 * j + 1, 4 * j + 2])))
+    for j, s in enumerate(slaves.ctrls):
+        units.append(UnitOps(
+            f"ctrl{j}", UNIT_TICKS, H, binding=binding_from_slave(s),
+            in_vrs=np.array([cv[p] for p in CTRL_IN], np.uint32),
+            in_src=np.array([4 * j, 4 * j + 1, 4 * j + 2]),
+            in_gain=np.ones(3), in_offset=np.zeros(3),
+            out_vrs=np.array([cv["valve_cmd"]], np.uint32), out_dst=np.array([4 * j + 3])))
+    player = PlayerOps("theta_c", CMD_TICKS, table, 4 * np.arange(n))
+    n_samples = n_ticks // UNIT_TICKS
+    rec = RecorderOps("joints", UNIT_TICKS,
+                      np.concatenate([4 * np.arange(n) + 1, 4 * np.arange(n)]),
+                      np.zeros((n_samples, 2 * n)))
+    return Program(BASE, n_ticks, sig, units, [player], [rec])
+
+
+def floor_config(joint: FmuFile, ctrl: FmuFile, n: int, seconds: float, cmd_file: str,
+                 rec_file: str) -> str:
+    """The key-value config read by bench/floor.c."""
+    lines = [f"fmi {joint.version}", f"units {n}", f"steps {int(round(seconds * 1000))}",
+             f"h {H!r}", f"unit_ticks {UNIT_TICKS}", f"cmd_ticks {CMD_TICKS}",
+             f"cmd_rows {command_table(n, seconds).shape[0]}", f"cmd_file {cmd_file}",
+             f"record_file {rec_file}"]
+    for key, f, ins, outs in (("joint", joint, ["valve_cmd"], JOINT_OUT),
+                              ("ctrl", ctrl, CTRL_IN, ["valve_cmd"])):
+        lines += [f"{key}_lib {f.library()}", f"{key}_token {f.guid}",
+                  f"{key}_resources {f.resources()}",
+                  f"{key}_in " + " ".join(str(f.vr[p]) for p in ins),
+                  f"{key}_out " + " ".join(str(f.vr[p]) for p in outs)]
+    return "\n".join(lines) + "\n"
+
+
+def fmpy_loop(slaves: Slaves, table: np.ndarray, seconds: float) -> np.ndarray:
+    """What a user writes by hand with fmpy: per unit per step
+    ``setReal / getReal / doStep`` through fmpy's convenience methods, same
+    schedule and order as the engine. Returns the (steps, 2n) recording."""
+    n = len(slaves.joints)
+    jv, cv = slaves.joint_file.vr, slaves.ctrl_file.vr
+    fmi3 = slaves.joint_file.version == 3
+    j_in, j_out = [jv["valve_cmd"]], [jv[p] for p in JOINT_OUT]
+    c_in, c_out = [cv[p] for p in CTRL_IN], [cv["valve_cmd"]]
+    steps = int(round(seconds * 1000))
+    rec = np.zeros((steps, 2 * n))
+    u = [0.0] * n
+    y = [[0.0, 0.0] for _ in range(n)]
+    for k in range(steps):
+        row = min(k * UNIT_TICKS // CMD_TICKS, table.shape[0] - 1)
+        t = k * H
+        for j, s in enumerate(slaves.joints):
+            (s.setFloat64 if fmi3 else s.setReal)(j_in, [u[j]])
+            y[j] = (s.getFloat64 if fmi3 else s.getReal)(j_out)
+        for j, s in enumerate(slaves.ctrls):
+            (s.setFloat64 if fmi3 else s.setReal)(c_in, [table[row, j], *y[j]])
+            u[j] = (s.getFloat64 if fmi3 else s.getReal)(c_out)[0]
+        for j in range(n):
+            rec[k, j] = y[j][0]
+            rec[k, n + j] = table[row, j]
+        for s in slaves.all():
+            s.doStep(t, H)
+    return rec
+
+
+def engine_trial(slaves: Slaves, table: np.ndarray, seconds: float):
+    """Build the program and the engine (not timed) for one trial."""
+    prog = build_program(slaves, table, seconds)
+    return prog, Engine(prog)
+
+
+def rss_mib() -> float:
+    """Resident set size of this process, MiB (Linux /proc)."""
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def machine() -> str:
+    import platform
+    cpu = "?"
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{platform.node()} {cpu}, {os.cpu_count()} cores, Python {platform.python_version()}"
+
