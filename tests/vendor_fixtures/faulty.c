@@ -1,0 +1,153 @@
+/*
+ * faulty.c - a tiny FMI 2.0 co-simulation FMU that misbehaves on purpose.
+ *
+ * Model: an integrator y' = k*u (y in m, u in m/s, k dimensionless), explicit
+ * Euler per doStep. Built by tests/vendor_fmus.py with one of
+ *   -DFAULT_CRASH        segfault in fmi2DoStep once t >= fault_time
+ *   -DFAULT_HANG         spin forever in fmi2DoStep once t >= fault_time
+ *   -DFAULT_INSTANTIATE  fmi2Instantiate logs an error and returns NULL
+ *   -DONCE_PER_PROCESS   a second live instance in one process is refused
+ *                        (static state, canBeInstantiatedOnlyOncePerProcess)
+ * or none of them (a well-behaved FMU). Each fault logs a line first, so the
+ * tests can check that the last log lines survive the crash.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "fmi2Functions.h"
+
+typedef struct {
+    fmi2CallbackFunctions cb;
+    char name[64];
+    double u, y, k, fault_time, t;
+} inst_t;
+
+#ifdef ONCE_PER_PROCESS
+static int live_instances = 0;
+#endif
+
+#if defined(FAULT_CRASH) || defined(FAULT_HANG)
+static void logf_(inst_t *c, fmi2Status st, const char *msg) {
+    if (c && c->cb.logger) c->cb.logger(c->cb.componentEnvironment, c->name, st, "log", msg);
+}
+#endif
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+const char *fmi2GetVersion(void) { return fmi2Version; }
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String cat[]) {
+    (void)c; (void)on; (void)n; (void)cat; return fmi2OK;
+}
+
+fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String res,
+                              const fmi2CallbackFunctions *cb, fmi2Boolean vis, fmi2Boolean logOn) {
+    (void)guid; (void)res; (void)vis; (void)logOn;
+    if (type != fmi2CoSimulation) return NULL;
+#ifdef FAULT_INSTANTIATE
+    if (cb && cb->logger)
+        cb->logger(cb->componentEnvironment, name, fmi2Error, "log",
+                   "license check failed: no license server reachable (FAULTY_LICENSE unset)");
+    return NULL;
+#else
+#ifdef ONCE_PER_PROCESS
+    if (live_instances > 0) {
+        if (cb && cb->logger)
+            cb->logger(cb->componentEnvironment, name, fmi2Error, "log",
+                       "only one instance per process is supported");
+        return NULL;
+    }
+    live_instances++;
+#endif
+    inst_t *c = (inst_t *)calloc(1, sizeof(inst_t));
+    if (!c) return NULL;
+    c->cb = *cb;
+    strncpy(c->name, name ? name : "faulty", sizeof(c->name) - 1);
+    c->k = 1.0;
+    c->fault_time = 0.05;
+    return c;
+#endif
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+#ifdef ONCE_PER_PROCESS
+    if (c) live_instances--;
+#endif
+    free(c);
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real t0,
+                               fmi2Boolean stopDef, fmi2Real stop) {
+    (void)tolDef; (void)tol; (void)stopDef; (void)stop;
+    ((inst_t *)c)->t = t0;
+    return fmi2OK;
+}
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
+fmi2Status fmi2Reset(fmi2Component c) {
+    inst_t *i = (inst_t *)c;
+    i->u = i->y = i->t = 0.0; i->k = 1.0; i->fault_time = 0.05;
+    return fmi2OK;
+}
+
+static double *var(inst_t *c, fmi2ValueReference vr) {
+    switch (vr) {
+    case 0: return &c->u;
+    case 1: return &c->y;
+    case 2: return &c->k;
+    case 3: return &c->fault_time;
+    default: return NULL;
+    }
+}
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
+    for (size_t i = 0; i < n; i++) { double *p = var((inst_t *)c, vr[i]); if (!p) return fmi2Error; v[i] = *p; }
+    return fmi2OK;
+}
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Real v[]) {
+    for (size_t i = 0; i < n; i++) { double *p = var((inst_t *)c, vr[i]); if (!p || vr[i] == 1) return fmi2Error; *p = v[i]; }
+    return fmi2OK;
+}
+
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet) {
+    inst_t *i = (inst_t *)c;
+    (void)noSet;
+#if defined(FAULT_CRASH) || defined(FAULT_HANG)
+    if (t >= i->fault_time - 1e-12) {
+        char msg[160];
+#ifdef FAULT_CRASH
+        snprintf(msg, sizeof msg, "t=%g: table lookup out of range, dereferencing a bad pointer", t);
+        logf_(i, fmi2Warning, msg);
+        *(volatile int *)0 = 1;     /* segfault */
+#else
+        snprintf(msg, sizeof msg, "t=%g: waiting for the solver license, forever", t);
+        logf_(i, fmi2Warning, msg);
+        for (;;) { volatile int spin = 0; (void)spin; }
+#endif
+    }
+#endif
+    i->y += h * i->k * i->u;
+    i->t = t + h;
+    return fmi2OK;
+}
+
+/* the rest of the FMI 2.0 co-simulation API: not supported */
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) { (void)c; (void)vr; (void)n; (void)v; return fmi2Error; }
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) { (void)c; (void)vr; (void)n; (void)v; return fmi2Error; }
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2String v[]) { (void)c; (void)vr; (void)n; (void)v; return fmi2Error; }
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) { (void)c; (void)vr; (void)n; (void)v; return fmi2Error; }
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Boolean v[]) { (void)c; (void)vr; (void)n; (void)v; return fmi2Error; }
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2String v[]) { (void)c; (void)vr; (void)n; (void)v; return fmi2Error; }
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s) { (void)c; (void)s; return fmi2Error; }
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *s) { (void)c; (void)s; return fmi2Error; }
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate s, size_t *n) { (void)c; (void)s; (void)n; return fmi2Error; }
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate s, fmi2Byte b[], size_t n) { (void)c; (void)s; (void)b; (void)n; return fmi2Error; }
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte b[], size_t n, fmi2FMUstate *s) { (void)c; (void)b; (void)n; (void)s; return fmi2Error; }
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu, const fmi2ValueReference z[], size_t nz, const fmi2Real du[], fmi2Real dz[]) { (void)c; (void)u; (void)nu; (void)z; (void)nz; (void)du; (void)dz; return fmi2Error; }
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], const fmi2Real v[]) { (void)c; (void)vr; (void)n; (void)o; (void)v; return fmi2Error; }
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer o[], fmi2Real v[]) { (void)c; (void)vr; (void)n; (void)o; (void)v; return fmi2Error; }
+fmi2Status fmi2CancelStep(fmi2Component c) { (void)c; return fmi2Error; }
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *v) { (void)c; (void)s; (void)v; return fmi2Error; }
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *v) { (void)c; (void)s; (void)v; return fmi2Error; }
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *v) { (void)c; (void)s; (void)v; return fmi2Error; }
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *v) { (void)c; (void)s; (void)v; return fmi2Error; }
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *v) { (void)c; (void)s; (void)v; return fmi2Error; }
