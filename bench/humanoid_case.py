@@ -46,8 +46,30 @@ UNIT_RATE, CMD_RATE = Fraction(1000), Fraction(120)
 BASE = Fraction(3000)                    # lcm(1000, 120) Hz
 UNIT_TICKS, CMD_TICKS = int(BASE / UNIT_RATE), int(BASE / CMD_RATE)   # 3, 25
 H = 1.0 / 1000                           # communication step, s
-JOINT_OUT = ["theta", "force"]           # joint outputs fed to the controller
-CTRL_IN = ["theta_c", "theta", "force"]  # reference first, then the measurements
+
+
+
+@dataclass(frozen=True)
+class Wiring:
+    """Which model plays the joint and the controller, through which ports.
+    Controller inputs: the reference first, then the joint's outputs in order."""
+
+    joint: str
+    joint_in: str
+    joint_out: tuple[str, ...]
+    ctrl: str
+    ctrl_in: tuple[str, ...]
+    ctrl_out: str
+
+
+HUMANOID = Wiring(JOINT, "valve_cmd", ("theta", "force"),
+                  CTRL, ("theta_c", "theta", "force"), "valve_cmd")
+#: overhead stress case: the cheap ValveController (a few flops per step) also
+#: stands in for the joint (its valve_cmd/dtheta_f feed the other controller),
+#: so FMI call overhead, not physics, dominates. Numbers stay bounded (the
+#: valve command saturates at +-1); the wiring has no physical meaning.
+LIGHT = Wiring(CTRL, "theta", ("valve_cmd", "dtheta_f"),
+               CTRL, ("theta_c", "theta", "force"), "valve_cmd")
 
 
 @dataclass
@@ -58,6 +80,8 @@ class FmuFile:
     model_identifier: str
     vr: dict[str, int]
     unzip: str
+    ins: tuple[str, ...] = ()
+    outs: tuple[str, ...] = ()
 
     def library(self) -> str:
         plat = "x86_64-linux" if self.version == 3 else "linux64"
@@ -79,7 +103,8 @@ def _fmu_file(path: Path, tmp: str) -> FmuFile:
                    {v.name: v.valueReference for v in md.modelVariables}, unzip)
 
 
-def find_fmus(fmu_dir: str | None, version: int, tmp: str) -> tuple[FmuFile, FmuFile]:
+def find_fmus(fmu_dir: str | None, version: int, tmp: str,
+              wiring: Wiring = HUMANOID) -> tuple[FmuFile, FmuFile]:
     """The joint and controller FMUs for FMI ``version`` (2 or 3), unzipped into tmp."""
     from fmpy import read_model_description
     candidates: list[str] = []
@@ -100,7 +125,10 @@ def find_fmus(fmu_dir: str | None, version: int, tmp: str) -> tuple[FmuFile, Fmu
         raise SystemExit(f"FMI {version} FMU(s) {missing} not found "
                          f"({'in ' + fmu_dir if fmu_dir else 'in the built-in build'}); "
                          f"build them (cosim build-fmus --out DIR) and pass --fmu-dir DIR")
-    return _fmu_file(found[JOINT], tmp), _fmu_file(found[CTRL], tmp)
+    joint, ctrl = _fmu_file(found[wiring.joint], tmp), _fmu_file(found[wiring.ctrl], tmp)
+    joint.ins, joint.outs = (wiring.joint_in,), wiring.joint_out
+    ctrl.ins, ctrl.outs = wiring.ctrl_in, (wiring.ctrl_out,)
+    return joint, ctrl
 
 
 def _builtin_fmus(version: int) -> list[str]:
@@ -120,14 +148,15 @@ def command_table(n_joints: int, seconds: float) -> np.ndarray:
 class Slaves:
     """N joint and N controller fmpy slaves, instantiated and initialized."""
 
-    def __init__(self, joint: FmuFile, ctrl: FmuFile, n: int):
+    def __init__(self, joint: FmuFile, ctrl: FmuFile, n: int,
+                 joint_start: dict[str, float] | None = None):
         self.joint_file, self.ctrl_file = joint, ctrl
-        self.joints = [self._make(joint, f"joint{j}") for j in range(n)]
+        self.joints = [self._make(joint, f"joint{j}", joint_start) for j in range(n)]
         self.ctrls = [self._make(ctrl, f"ctrl{j}") for j in range(n)]
         self.states = None
 
     @staticmethod
-    def _make(f: FmuFile, name: str):
+    def _make(f: FmuFile, name: str, start: dict[str, float] | None = None):
         if f.version == 2:
             from fmpy.fmi2 import FMU2Slave as Slave
         else:
@@ -137,6 +166,9 @@ class Slaves:
         s.instantiate()
         if f.version == 2:
             s.setupExperiment(startTime=0.0)
+        if start:
+            (s.setReal if f.version == 2 else s.setFloat64)(
+                [f.vr[k] for k in start], [float(v) for v in start.values()])
         s.enterInitializationMode()
         s.exitInitializationMode()
         return s
@@ -162,48 +194,54 @@ class Slaves:
 
 
 def build_program(slaves: Slaves, table: np.ndarray, seconds: float) -> Program:
-    """The engine program of the case, signals laid out per joint j:
-    ``[theta_c, theta, force, valve_cmd]`` at slots ``4j .. 4j+3``."""
+    """The engine program of the case. Signals per joint j, ``m`` joint
+    outputs: ``[reference, joint outputs..., controller output]`` at slots
+    ``(m+2)j ..``; recorded at 1 kHz: every joint's first output (position)
+    then every reference (command)."""
     n = len(slaves.joints)
+    jf, cf = slaves.joint_file, slaves.ctrl_file
+    m = len(jf.outs)
+    w = m + 2
     n_ticks = int(round(seconds * 3000))
-    sig = np.zeros(4 * n)
-    jv, cv = slaves.joint_file.vr, slaves.ctrl_file.vr
+    sig = np.zeros(w * n)
     units = []
     for j, s in enumerate(slaves.joints):
         units.append(UnitOps(
             f"joint{j}", UNIT_TICKS, H, binding=binding_from_slave(s),
-            in_vrs=np.array([jv["valve_cmd"]], np.uint32), in_src=np.array([4 * j + 3]),
-            in_gain=np.ones(1), in_offset=np.zeros(1),
-            out_vrs=np.array([jv[p] for p in JOINT_OUT], np.uint32),
-            out_dst=np.array([4 * j + 1, 4 * j + 2])))
+            in_vrs=np.array([jf.vr[p] for p in jf.ins], np.uint32),
+            in_src=np.array([w * j + m + 1]), in_gain=np.ones(1), in_offset=np.zeros(1),
+            out_vrs=np.array([jf.vr[p] for p in jf.outs], np.uint32),
+            out_dst=w * j + 1 + np.arange(m)))
     for j, s in enumerate(slaves.ctrls):
         units.append(UnitOps(
             f"ctrl{j}", UNIT_TICKS, H, binding=binding_from_slave(s),
-            in_vrs=np.array([cv[p] for p in CTRL_IN], np.uint32),
-            in_src=np.array([4 * j, 4 * j + 1, 4 * j + 2]),
-            in_gain=np.ones(3), in_offset=np.zeros(3),
-            out_vrs=np.array([cv["valve_cmd"]], np.uint32), out_dst=np.array([4 * j + 3])))
-    player = PlayerOps("theta_c", CMD_TICKS, table, 4 * np.arange(n))
+            in_vrs=np.array([cf.vr[p] for p in cf.ins], np.uint32),
+            in_src=w * j + np.arange(m + 1), in_gain=np.ones(m + 1), in_offset=np.zeros(m + 1),
+            out_vrs=np.array([cf.vr[p] for p in cf.outs], np.uint32),
+            out_dst=np.array([w * j + m + 1])))
+    player = PlayerOps("reference", CMD_TICKS, table, w * np.arange(n))
     n_samples = n_ticks // UNIT_TICKS
     rec = RecorderOps("joints", UNIT_TICKS,
-                      np.concatenate([4 * np.arange(n) + 1, 4 * np.arange(n)]),
+                      np.concatenate([w * np.arange(n) + 1, w * np.arange(n)]),
                       np.zeros((n_samples, 2 * n)))
     return Program(BASE, n_ticks, sig, units, [player], [rec])
 
 
 def floor_config(joint: FmuFile, ctrl: FmuFile, n: int, seconds: float, cmd_file: str,
-                 rec_file: str) -> str:
+                 rec_file: str, joint_start: dict[str, float] | None = None) -> str:
     """The key-value config read by bench/floor.c."""
     lines = [f"fmi {joint.version}", f"units {n}", f"steps {int(round(seconds * 1000))}",
              f"h {H!r}", f"unit_ticks {UNIT_TICKS}", f"cmd_ticks {CMD_TICKS}",
              f"cmd_rows {command_table(n, seconds).shape[0]}", f"cmd_file {cmd_file}",
              f"record_file {rec_file}"]
-    for key, f, ins, outs in (("joint", joint, ["valve_cmd"], JOINT_OUT),
-                              ("ctrl", ctrl, CTRL_IN, ["valve_cmd"])):
+    for key, f, ins, outs in (("joint", joint, joint.ins, joint.outs),
+                              ("ctrl", ctrl, ctrl.ins, ctrl.outs)):
         lines += [f"{key}_lib {f.library()}", f"{key}_token {f.guid}",
                   f"{key}_resources {f.resources()}",
                   f"{key}_in " + " ".join(str(f.vr[p]) for p in ins),
                   f"{key}_out " + " ".join(str(f.vr[p]) for p in outs)]
+    for name, value in (joint_start or {}).items():
+        lines.append(f"joint_start {joint.vr[name]} {float(value)!r}")
     return "\n".join(lines) + "\n"
 
 
@@ -212,14 +250,14 @@ def fmpy_loop(slaves: Slaves, table: np.ndarray, seconds: float) -> np.ndarray:
     ``setReal / getReal / doStep`` through fmpy's convenience methods, same
     schedule and order as the engine. Returns the (steps, 2n) recording."""
     n = len(slaves.joints)
-    jv, cv = slaves.joint_file.vr, slaves.ctrl_file.vr
-    fmi3 = slaves.joint_file.version == 3
-    j_in, j_out = [jv["valve_cmd"]], [jv[p] for p in JOINT_OUT]
-    c_in, c_out = [cv[p] for p in CTRL_IN], [cv["valve_cmd"]]
+    jf, cf = slaves.joint_file, slaves.ctrl_file
+    fmi3 = jf.version == 3
+    j_in, j_out = [jf.vr[p] for p in jf.ins], [jf.vr[p] for p in jf.outs]
+    c_in, c_out = [cf.vr[p] for p in cf.ins], [cf.vr[p] for p in cf.outs]
     steps = int(round(seconds * 1000))
     rec = np.zeros((steps, 2 * n))
     u = [0.0] * n
-    y = [[0.0, 0.0] for _ in range(n)]
+    y = [[0.0] * len(j_out) for _ in range(n)]
     for k in range(steps):
         row = min(k * UNIT_TICKS // CMD_TICKS, table.shape[0] - 1)
         t = k * H

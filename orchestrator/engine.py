@@ -19,6 +19,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import weakref
 from pathlib import Path
 
 import numpy as np
@@ -175,6 +176,12 @@ class _Program(ctypes.Structure):
                 ("python", _PY_FN), ("next", _vp), ("due", _vp)]
 
 
+def _python_trampoline(ref):
+    def call(index, phase, t, h):
+        return ref()._python_unit(index, phase, t, h)
+    return call
+
+
 def _ptr(a: np.ndarray) -> int | None:
     return a.ctypes.data if a.size else None
 
@@ -240,7 +247,8 @@ class Engine:
         for j, d in enumerate(program.delays):
             self._delays[j] = _Delay(int(d.period_ticks), int(d.src), int(d.dst))
         self._scratch = np.zeros(2 * max(n_u, 1), np.int64)
-        self._callback = _PY_FN(self._python_unit)
+        # the callback holds the engine weakly: no reference cycle through ctypes
+        self._callback = _PY_FN(_python_trampoline(weakref.ref(self)))
         self._exc: BaseException | None = None
         self._prog = _Program(
             rate.numerator, rate.denominator, program.signals.ctypes.data,
