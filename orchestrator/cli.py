@@ -1,0 +1,207 @@
+"""The ``cosim`` command line (thin: the work is in the modules it calls).
+
+Exit codes (DESIGN.md): 0 success; 1 the study ran but failed (an FMU
+error, divergence, a failing block); 2 bad input (scenario, FMU, arguments),
+with a message naming the file, line or key and what would be valid;
+130 interrupted (Ctrl-C; ``cosim run --resume RUN_DIR`` continues).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        self.print_usage(sys.stderr)
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        sys.exit(EXIT_BAD_INPUT)
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = _Parser(prog="cosim", description="ilc-cosim: co-simulation workbench for ILC")
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
+    p = sub.add_parser("build-fmus", help="build the built-in FMUs (FMI 2.0 and 3.0)")
+    p.add_argument("--out", type=Path, help="output directory (default: the FMU cache)")
+    p = sub.add_parser("inspect", help="variables, causality, units, capabilities of an FMU")
+    p.add_argument("fmu", type=Path)
+    p = sub.add_parser("check", help="validate a scenario and its FMUs; run nothing")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("--no-instantiate", action="store_true",
+                   help="do not instantiate and initialize the FMUs")
+    p = sub.add_parser("run", help="run a scenario (campaign or stages)")
+    p.add_argument("scenario", type=Path, nargs="?")
+    p.add_argument("--out", type=Path, help="run directory (default: runs/<scenario name>)")
+    p.add_argument("--resume", type=Path, metavar="RUN_DIR",
+                   help="continue an interrupted run in RUN_DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress output")
+    p = sub.add_parser("report", help="figures and report.md of a run directory")
+    p.add_argument("run_dir", type=Path)
+    p = sub.add_parser("schema", help="print the scenario JSON Schema")
+    p.add_argument("--out", type=Path)
+    return ap
+
+
+def _err(msg: str) -> None:
+    print(f"cosim: {msg}", file=sys.stderr)
+
+
+def main(argv=None) -> int:
+    a = _parser().parse_args(argv)
+    try:
+        return {"build-fmus": _build, "inspect": _inspect, "check": _check, "run": _run,
+                "report": _report, "schema": _schema}[a.cmd](a)
+    except KeyboardInterrupt:
+        _err("interrupted" + (f"; finished trials are kept, continue with: cosim run --resume "
+                              f"{getattr(a, '_out', '')}" if getattr(a, "_out", None) else ""))
+        return EXIT_INTERRUPTED
+
+
+def _build(a) -> int:
+    from fmus.build import build_all
+    try:
+        paths = build_all(a.out)
+    except Exception as e:  # noqa: BLE001 - FmuBuildError quotes the compiler
+        _err(f"build failed: {e}")
+        return EXIT_FAILED
+    for p in paths:
+        print(p)
+    return EXIT_OK
+
+
+def _inspect(a) -> int:
+    if not a.fmu.is_file():
+        _err(f"{a.fmu}: no such file")
+        return EXIT_BAD_INPUT
+    try:
+        from .inspect import inspect_fmu
+    except ImportError:
+        _err("cosim inspect needs orchestrator.inspect (vendor FMU support), not available yet")
+        return EXIT_BAD_INPUT
+    try:
+        print(inspect_fmu(a.fmu))
+    except Exception as e:  # noqa: BLE001 - a corrupt archive is bad input
+        _err(f"{a.fmu}: {e}")
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def _load(path: Path):
+    from .scenario import load_scenario
+    return load_scenario(path)
+
+
+def _check(a) -> int:
+    from .protocol import UnitError
+    from .scenario import ScenarioError
+    from .wiring import check_report
+    try:
+        scen = _load(a.scenario)
+    except ScenarioError as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    targets = [(st.name, st.scenario) for st in scen.stages] or [(None, scen)]
+    done = set()
+    for name, s in targets:
+        if name is not None:
+            print(f"== stage {name} ==")
+        if id(s) in done:
+            print("(same system as above)")
+            continue
+        done.add(id(s))
+        print(check_report(s.wiring, s))
+        if not a.no_instantiate:
+            from .system import System
+            try:
+                System(s).close()
+            except UnitError as e:
+                _err(f"{a.scenario}: {e}")
+                return EXIT_BAD_INPUT
+            print(f"all {len(s.wiring.instances)} unit instances instantiated and initialized")
+    print(f"{a.scenario}: ok")
+    return EXIT_OK
+
+
+def _run(a) -> int:
+    from .campaign import run_study
+    from .progress import Progress
+    from .protocol import UnitError
+    from .scenario import ScenarioError
+    if a.resume is not None:
+        man = a.resume / "manifest.json"
+        study = a.resume / "study.json"
+        if man.is_file():
+            mf = json.loads(man.read_text())
+        elif study.is_file():
+            first = json.loads(study.read_text())["stages"][0]["run_dir"]
+            mf = json.loads((a.resume / first / "manifest.json").read_text())
+        else:
+            _err(f"{a.resume}: not a run directory (no manifest.json or study.json)")
+            return EXIT_BAD_INPUT
+        path = a.scenario or Path(mf["scenario_file"])
+        out = a.resume
+    else:
+        if a.scenario is None:
+            _err("run: give SCENARIO.yaml (or --resume RUN_DIR)")
+            return EXIT_BAD_INPUT
+        path = a.scenario
+        out = None
+    try:
+        scen = _load(path)
+    except ScenarioError as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    if a.resume is not None and scen.sha256 != mf["scenario_sha256"]:
+        _err(f"{path} changed since the run in {a.resume} started (sha256 differs); "
+             f"start a new run with --out")
+        return EXIT_BAD_INPUT
+    if out is None:
+        out = a.out or Path("runs") / scen.name
+        if (out / "summary.json").is_file() or (out / "study.json").is_file():
+            _err(f"{out} already holds a run; continue it with --resume {out} or choose --out")
+            return EXIT_BAD_INPUT
+    a._out = out
+    progress = Progress(quiet=a.quiet)
+    progress.message(f"running {scen.name} -> {out}")
+    try:
+        status, message = run_study(scen, out, resume=a.resume is not None, progress=progress)
+    except UnitError as e:
+        # raised while building the system (instantiate / initialize): bad FMU or parameters
+        _err(f"{path}: {e}")
+        return EXIT_BAD_INPUT
+    except ScenarioError as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    if status != "ok":
+        _err(f"the run failed: {message}\n  finished trials are kept in {out}")
+        return EXIT_FAILED
+    progress.message(f"done: {out}")
+    return EXIT_OK
+
+
+def _report(a) -> int:
+    from .report import write_report
+    if not (a.run_dir / "summary.json").is_file() and not (a.run_dir / "study.json").is_file():
+        _err(f"{a.run_dir}: not a run directory (no summary.json or study.json)")
+        return EXIT_BAD_INPUT
+    for p in write_report(a.run_dir):
+        print(p)
+    return EXIT_OK
+
+
+def _schema(a) -> int:
+    from .scenario import json_schema
+    text = json.dumps(json_schema(), indent=2) + "\n"
+    if a.out:
+        a.out.write_text(text)
+    else:
+        print(text, end="")
+    return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())
