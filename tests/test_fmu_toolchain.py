@@ -127,20 +127,15 @@ def test_units_base_exponents():
 
 @MODELS
 @VERSIONS
-def test_only_fmi_symbols_exported(builtin_fmus, name, version):
+def test_only_fmi_symbols_exported(builtin_fmus, tmp_path, name, version):
     with zipfile.ZipFile(builtin_fmus[name, version]) as zf:
         so = next(n for n in zf.namelist() if n.endswith(".so"))
         assert so == f"binaries/{'linux64' if version == 2 else 'x86_64-linux'}/{name}.so"
         data = zf.read(so)
-    tmp = Path(__file__).parent / ".." / "build"  # nm needs a file
-    tmp.mkdir(exist_ok=True)
-    path = tmp / f".nm-{name}-{version}.so"
+    path = tmp_path / f"{name}.so"  # nm needs a file
     path.write_bytes(data)
-    try:
-        out = subprocess.run(["nm", "-D", "--defined-only", str(path)], capture_output=True, text=True,
-                             check=True).stdout
-    finally:
-        path.unlink()
+    out = subprocess.run(["nm", "-D", "--defined-only", str(path)], capture_output=True, text=True,
+                         check=True).stdout
     symbols = [line.split()[-1] for line in out.splitlines() if line.split()[1] in "TDB"]
     assert symbols and all(s.startswith(f"fmi{version}") for s in symbols), symbols
     assert f"fmi{version}DoStep" in symbols
@@ -353,3 +348,29 @@ def test_sources_rebuild_with_fmpy(builtin_fmus, tmp_path, version):
     res = fmpy.simulate_fmu(str(unzipped), **kw)
     assert np.ptp(ref["dtheta_f"]) > 0
     assert np.array_equal(ref["valve_cmd"], res["valve_cmd"])
+
+
+def test_concurrent_builtin_builds(tmp_path):
+    """Two processes building the same built-in FMU at once both get a valid archive."""
+    import os
+    import sys
+
+    env = dict(os.environ, ILC_COSIM_FMU_DIR=str(tmp_path))
+    code = "from fmus.build import builtin_fmu; print(builtin_fmu('ValveController', 3))"
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True,
+                              cwd=Path(__file__).resolve().parents[1]) for _ in range(2)]
+    paths = [p.communicate(timeout=120)[0].strip() for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert paths[0] == paths[1] == str(tmp_path / "ValveController_fmi3.fmu")
+    assert validate_fmu(paths[0]) == []
+    assert [p.name for p in tmp_path.iterdir()] == ["ValveController_fmi3.fmu"]  # no temp files left
+
+
+def test_cli_builds_all(tmp_path):
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "fmus.build", "--out", str(tmp_path)], capture_output=True,
+                          text=True, cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 0, proc.stderr
+    listed = [Path(line).name for line in proc.stdout.split()]
+    assert listed == [f"{n}{s}.fmu" for n in BUILTIN_MODELS for s in ("", "_fmi3")]
