@@ -218,9 +218,10 @@ def test_square_path_shape():
     assert speed.max() == pytest.approx(math.sqrt(2 * 1.5 * 0.01 / math.pi), rel=1e-3)
     assert speed.max() < 0.1                               # "slightly below 100 mm/s"
     assert np.max(np.abs(np.hypot(tr.ax, tr.ay))) <= 1.5 + 1e-9
-    # corners of a 10 mm square, motion starts downwards
-    assert tr.x.min() == pytest.approx(-0.005) and tr.x.max() == pytest.approx(0.005)
-    assert tr.y.min() == pytest.approx(-0.005) and tr.y.max() == pytest.approx(0.005)
+    # corners of a 10 mm square starting at the working point, motion starts downwards
+    assert tr.x[0] == 0.0 and tr.y[0] == 0.0
+    assert tr.x.min() == pytest.approx(0.0, abs=1e-15) and tr.x.max() == pytest.approx(0.01)
+    assert tr.y.min() == pytest.approx(-0.01) and tr.y.max() == pytest.approx(0.0, abs=1e-15)
     k = np.flatnonzero(speed > 1e-6)[0]
     assert tr.vy[k] < 0 and abs(tr.vx[k]) < 1e-12
     # the learning part is one whole round: from a corner back to it, at rest there

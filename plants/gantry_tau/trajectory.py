@@ -1,8 +1,10 @@
 """The square-like test path of seed 001, section 3.1 (SI: m, s, m/s).
 
-A 10 mm square in the xy-plane about the working point, run twice; the
-motion starts at the upper-left corner and goes downwards (-y), then +x, +y,
--x. Every side starts and ends at rest ("sharp edges", v_ref = 0 in the
+A 10 mm square in the xy-plane, run twice; the motion starts at the
+upper-left corner, which is the working point (tool at (0, 0), motor angles
+zero, so every trial starts at rest on a zero reference), and goes downwards
+(-y), then +x, +y, -x: the square spans x in [0, 10] mm, y in [-10, 0] mm,
+well inside the gauges' +-15 mm. Every side starts and ends at rest ("sharp edges", v_ref = 0 in the
 corners). The velocity along a side is a smooth trapezoid: sin^2 ramps with
 peak acceleration ``a_max``, cruise at the programmed speed ``v`` if the
 side is long enough. With v = 100 mm/s and a_max = 1.5 m/s^2 a 10 mm side
@@ -187,16 +189,15 @@ def square_path(side: float = 0.010, speed: float = 0.100, a_max: float = 1.5,
         raise ValueError(f"square_path: learn_sides must satisfy 0 <= a < b <= {n_sides}, "
                          f"got {learn_sides}")
     f, T = side_profile(side, speed, a_max)
-    h = 0.5 * side
     dirs = [(0.0, -1.0), (1.0, 0.0), (0.0, 1.0), (-1.0, 0.0)]
     seg = T + dwell
     total = rest_before + n_sides * seg + rest_after
     n = int(round(total * fs)) + 1
     t = np.arange(n) / fs
-    x = np.full(n, -h)
-    y = np.full(n, h)
+    x = np.zeros(n)
+    y = np.zeros(n)
     vx, vy, ax, ay = (np.zeros(n) for _ in range(4))
-    cx, cy = -h, h
+    cx, cy = 0.0, 0.0
     for k in range(n_sides):
         dx, dy = dirs[k % 4]
         t0 = rest_before + k * seg

@@ -134,6 +134,10 @@ class GantryTauUnit:
         self.trial = int(index)
         self.reset()
 
+    def set_trial(self, index: int) -> None:
+        """Orchestrator hook (called after every reset): same as :meth:`start_trial`."""
+        self.start_trial(index)
+
     def reset(self) -> None:
         """Return to the post-setup state of the current trial (bit-identical)."""
         if self.mech is None:
