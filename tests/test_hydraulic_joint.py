@@ -1,0 +1,371 @@
+"""HydraulicJoint FMU (plants/hydraulic_joint): physics and numerics, FMI 2 and 3.
+
+The joint is wired to the ValveController FMU (eq. (1) of seed 000) in a
+plain fmpy loop at 1 kHz: joint outputs -> valve inputs, valve output ->
+joint input, then both doStep. Presets and gains: plants/hydraulic_joint.
+"""
+from __future__ import annotations
+
+import math
+import re
+import shutil
+from ctypes import byref
+
+import numpy as np
+import pytest
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave
+from fmpy.logging import addLoggerProxy
+from scipy import optimize, signal
+
+from plants.hydraulic_joint.presets import PRESETS
+
+VERSIONS = [pytest.param(2, id="fmi2"), pytest.param(3, id="fmi3")]
+DT = 1e-3  # communication step, s (the 1 kHz loop of seed 000, sec. III-B)
+
+
+class Slave:
+    """One instantiated co-simulation FMU addressed by variable names; keeps its log."""
+
+    def __init__(self, path, version, parameters=None, initialize=True):
+        self.version = version
+        self.md = read_model_description(path)
+        self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
+        self.dir = extract(path)
+        self.log: list[str] = []
+        cls = FMU2Slave if version == 2 else FMU3Slave
+        self.fmu = cls(guid=self.md.guid, unzipDirectory=self.dir,
+                       modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="u")
+        if version == 2:
+            self._cb = fmi2CallbackFunctions()
+            self._cb.logger = fmi2CallbackLoggerTYPE(
+                lambda env, name, status, category, message: self.log.append(message.decode()))
+            self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+            self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+            addLoggerProxy(byref(self._cb))  # formats the variadic message in C
+            self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
+        else:
+            self.fmu.instantiate(loggingOn=True, logMessage=lambda env, status, category, message:
+                                 self.log.append(message.decode()))
+        if initialize:
+            self.initialize(parameters or {})
+
+    def initialize(self, parameters):
+        self.set(parameters)
+        if self.version == 2:
+            self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()  # FMI 3 without event mode: now in step mode
+        self.k = 0  # communication step counter: t = k*DT, never accumulated
+
+    def set(self, values):
+        if values:
+            vrs, vals = [self.vr[k] for k in values], [float(v) for v in values.values()]
+            (self.fmu.setReal if self.version == 2 else self.fmu.setFloat64)(vrs, vals)
+
+    def get(self, names):
+        vrs = [self.vr[k] for k in names]
+        return (self.fmu.getReal if self.version == 2 else self.fmu.getFloat64)(vrs)
+
+    def step(self):
+        self.fmu.doStep(self.k * DT, DT)
+        self.k += 1
+
+    def reset(self, parameters):
+        self.fmu.reset()
+        self.initialize(parameters)
+
+    def get_state(self):
+        return (self.fmu.getFMUstate() if self.version == 2 else self.fmu.getFMUState()), self.k
+
+    def set_state(self, snapshot):
+        state, self.k = snapshot
+        (self.fmu.setFMUstate if self.version == 2 else self.fmu.setFMUState)(state)
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+        except Exception:  # already in error state: freeing is all that is left
+            pass
+        self.fmu.freeInstance()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+JOINT_OUT = ["theta", "force", "theta_true", "omega", "p_a", "p_b", "spool", "force_true"]
+
+
+@pytest.fixture
+def make(builtin_fmus):
+    """Factory ``make(name, version, parameters) -> Slave``; closes them afterwards."""
+    made = []
+
+    def _make(name, version, parameters=None):
+        s = Slave(builtin_fmus[(name, version)], version, parameters)
+        made.append(s)
+        return s
+
+    yield _make
+    for s in made:
+        s.close()
+
+
+def valve_start(joint, valve_parameters, theta_c):
+    """Valve parameters plus its input start values at the joint's initial
+    outputs, so its velocity filter starts at rest (no kick on the first step)."""
+    theta, force = joint.get(["theta", "force"])
+    return {**valve_parameters, "theta": theta, "theta_c": theta_c, "force": force}
+
+
+def make_loop(make, version, plant, valve_parameters, theta_c):
+    joint = make("HydraulicJoint", version, plant)
+    valve = make("ValveController", version, valve_start(joint, valve_parameters, theta_c))
+    return joint, valve
+
+
+def closed_loop(joint, valve, theta_c):
+    """Step joint + valve controller at 1 kHz; returns ``{output: array}``."""
+    n = len(theta_c)
+    y = np.empty((n, len(JOINT_OUT)))
+    for k in range(n):
+        y[k] = joint.get(JOINT_OUT)
+        valve.set({"theta": y[k, 0], "theta_c": theta_c[k], "force": y[k, 1]})
+        joint.set({"valve_cmd": valve.get(["valve_cmd"])[0]})
+        valve.step()
+        joint.step()
+    return dict(zip(JOINT_OUT, y.T))
+
+
+def open_loop(joint, u):
+    n = len(u)
+    y = np.empty((n, len(JOINT_OUT)))
+    for k in range(n):
+        y[k] = joint.get(JOINT_OUT)
+        joint.set({"valve_cmd": u[k]})
+        joint.step()
+    return dict(zip(JOINT_OUT, y.T))
+
+
+def step_command(preset, n=1200, k0=100, scale=1.0):
+    p = PRESETS[preset]
+    th0 = p.plant["theta0"]
+    thc = np.full(n, th0)
+    thc[k0:] = th0 + scale * p.step
+    return thc
+
+
+def rise_time_63(theta, thc, k0=100):
+    """Time from the step to 63 % of the step size, s."""
+    a, b = thc[0], thc[-1]
+    frac = (theta[k0:] - a) / (b - a)
+    assert frac.max() >= 0.632, "never reached 63 % of the step"
+    return np.argmax(frac >= 0.632) * DT
+
+
+def sopd_response(params, t, t_step, y0, du):
+    """Eq. (2) of seed 000, a2 y'' + a1 y' + a0 y = u(t - T), for u stepping by
+    du at t_step from rest at y0 (rad); t uniform, s."""
+    a2, a1, a0, delay = params
+    grid = t - t[0]
+    _, ystep = signal.step(signal.TransferFunction([1.0], [a2, a1, a0]), T=grid)
+    return y0 + du * np.interp(t - t_step - delay, grid, ystep, left=0.0)
+
+
+@pytest.mark.parametrize("preset", ["torso_bend", "elbow", "finger"])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_step_response_is_second_order_plus_delay(make, version, preset):
+    """Eq. (2) of seed 000 fits the closed-loop step response of valve + joint."""
+    p = PRESETS[preset]
+    thc = step_command(preset)
+    joint, valve = make_loop(make, version, p.plant, p.valve, thc[0])
+    y = closed_loop(joint, valve, thc)
+    t = np.arange(len(thc)) * DT
+    th0, du = thc[0], thc[-1] - thc[0]
+
+    # a0 is fitted too: a steady offset (force feedback under load, friction)
+    # shows up as a0 != 1; initial guess: first-order lag of the 63 % rise time
+    t63 = rise_time_63(y["theta"], thc)
+    fit = optimize.least_squares(lambda x: sopd_response(x, t, 100 * DT, th0, du) - y["theta"],
+                                 x0=[(t63 / 3) ** 2, t63, 1.0, 0.002],
+                                 bounds=([1e-9, 1e-5, 0.5, 0.0], [1.0, 10.0, 2.0, 0.05]))
+    a2, a1, a0, delay = fit.x
+    rms = math.sqrt(np.mean(fit.fun ** 2))
+    assert rms < 0.05 * abs(du), f"fit RMS {rms:.3g} rad is not < 5 % of the {du} rad step"
+    # physically sensible: near-unit static gain (the loop integrates through
+    # the actuator), positive damping, no more than a few ms of delay from
+    # the spool and the velocity filter, and well damped (zeta >= 0.6)
+    assert 0.9 < a0 < 1.1
+    assert 0.0 <= delay < 0.02
+    zeta = a1 / (2.0 * math.sqrt(a2 * a0))
+    assert zeta > 0.6, f"zeta = {zeta:.2f}: not well damped"
+    # the time constant a1/a0 is set by the position gain and the valve flow:
+    # theta' ~ K_theta * (no-load speed per unit command) * error
+    q = p.plant
+    speed = q["Q_rated"] * math.sqrt(q["p_s"] / 2 / q["dp_rated"]) / (q["A_a"] * q["r"])
+    tau_expected = 1.0 / (p.valve["K_theta"] * speed)
+    assert 0.5 < (a1 / a0) / tau_expected < 2.5, (a1 / a0, tau_expected)
+
+
+@pytest.mark.parametrize("preset", ["torso_bend", "elbow", "finger"])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_quarter_position_gain_is_sluggish(make, version, preset):
+    """Seed 000, sec. V: K_theta cut to 1/4 makes the joint visibly slower."""
+    p = PRESETS[preset]
+    thc = step_command(preset, n=1100)
+    rise = {}
+    for factor in (1.0, 0.25):
+        joint, valve = make_loop(make, version, p.plant,
+                                 {**p.valve, "K_theta": p.valve["K_theta"] * factor}, thc[0])
+        rise[factor] = rise_time_63(closed_loop(joint, valve, thc)["theta_true"], thc)
+    assert rise[0.25] >= 2.0 * rise[1.0], rise
+
+
+def _bounds_ok(y, q, margin=0.02):
+    span = q["p_s"] - q["p_t"]
+    lo = min(y["p_a"].min(), y["p_b"].min())
+    hi = max(y["p_a"].max(), y["p_b"].max())
+    return lo, hi, q["p_t"] - margin * span, q["p_s"] + margin * span
+
+
+@pytest.mark.parametrize("preset", ["torso_bend", "elbow", "finger"])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_pressures_stay_between_tank_and_supply(make, version, preset):
+    """Full-command square waves into the end stops and saturated closed-loop
+    steps keep both chambers within 2 % of [p_t, p_s] (check-valve excursion)."""
+    p = PRESETS[preset]
+    q = p.plant
+    t = np.arange(1500) * DT
+    joint = make("HydraulicJoint", version, q)
+    u = np.sign(np.sin(2 * np.pi * 3.0 * t + 0.1)) * 5.0  # beyond saturation
+    y = open_loop(joint, u)
+    lo, hi, lo_ok, hi_ok = _bounds_ok(y, q)
+    assert lo_ok <= lo and hi <= hi_ok, (lo, hi)
+    # the run must really have driven the chambers to both rails
+    assert hi > q["p_s"] - 0.1 * (q["p_s"] - q["p_t"]) and lo < q["p_t"] + 0.1 * (q["p_s"] - q["p_t"])
+    # and an aggressive closed-loop command: full-range square steps
+    mid = 0.5 * (q["theta_min"] + q["theta_max"])
+    half = 0.45 * (q["theta_max"] - q["theta_min"])
+    thc = mid + half * np.sign(np.sin(2 * np.pi * 2.0 * t))
+    joint, valve = make_loop(make, version, q, {**p.valve, "K_theta": 4 * p.valve["K_theta"]}, thc[0])
+    y = closed_loop(joint, valve, thc)
+    lo, hi, lo_ok, hi_ok = _bounds_ok(y, q)
+    assert lo_ok <= lo and hi <= hi_ok, (lo, hi)
+    assert np.all(np.isfinite(y["theta_true"]))
+
+
+@pytest.mark.parametrize("preset", ["torso_bend", "elbow", "finger"])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_substep_convergence(make, version, preset):
+    """Halving h_int (1e-5 s -> 5e-6 s) moves theta by < 1e-8 rad over a 2 s
+    valve-driven run with a step and a 1-21 Hz chirp in valve command."""
+    q = PRESETS[preset].plant
+    t = np.arange(2000) * DT
+    u = np.where((t >= 0.1) & (t < 0.5), 0.05, 0.0) - np.where((t >= 0.5) & (t < 0.9), 0.05, 0.0)
+    tc = t - 1.0
+    u = np.where(t >= 1.0, 0.1 * np.sin(2 * np.pi * (tc + 5.0 * tc ** 2)), u)
+    runs = [open_loop(make("HydraulicJoint", version, {**q, "h_int": h}), u) for h in (1e-5, 5e-6)]
+    diff = np.abs(runs[0]["theta_true"] - runs[1]["theta_true"]).max()
+    assert diff < 1e-8, diff
+    assert diff > 0.0, "h_int had no effect: the substep is not used"
+    # the run moved the joint (so the bound is not trivially met)
+    assert np.ptp(runs[0]["theta_true"]) > 0.02
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_reset_and_fmu_state_repeat_bit_for_bit(make, version):
+    """Reset and get/set FMU state reproduce the run, sensor noise included."""
+    p = PRESETS["elbow"]
+    thc = step_command("elbow", n=400)
+    joint, valve = make_loop(make, version, p.plant, p.valve, thc[0])
+    first = closed_loop(joint, valve, thc)
+    joint.reset(p.plant)
+    valve.reset(valve_start(joint, p.valve, thc[0]))
+    second = closed_loop(joint, valve, thc)
+    for name in JOINT_OUT:
+        assert np.array_equal(first[name], second[name]), name
+    # noise is really there: measured minus true position is not just rounding
+    err = first["theta"] - first["theta_true"]
+    assert np.std(err) > 0.5 * p.plant["theta_noise"]
+    assert np.std(first["force"] - first["force_true"]) > 0.5 * p.plant["force_noise"]
+
+    # get/set state: snapshot after 200 steps, run 100, restore, run 100 again
+    u = 0.2 * np.sin(np.arange(300) * 0.05)
+    joint.reset(p.plant)
+    open_loop(joint, u[:200])
+    snap = joint.get_state()
+    a = open_loop(joint, u[200:])
+    joint.set_state(snap)
+    b = open_loop(joint, u[200:])
+    for name in JOINT_OUT:
+        assert np.array_equal(a[name], b[name]), name
+
+    # a different seed gives different noise on the same trajectory
+    joint.reset({**p.plant, "seed": 2.0})
+    c = open_loop(joint, u)
+    assert not np.array_equal(c["force"][200:], a["force"])
+
+
+@pytest.mark.parametrize("preset,theta_c", [("torso_bend", 0.4), ("elbow", 0.3)])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_static_force_balance_against_gravity(make, version, preset, theta_c):
+    """Holding still, r*(A_a p_a - A_b p_b) balances the gravity torque."""
+    p = PRESETS[preset]
+    # no Coulomb friction (it would hold part of the load), no noise and no
+    # quantization (with it the loop hunts by one step, about 0.03 rad/s)
+    q = {**p.plant, "tau_coulomb": 0.0, "theta_noise": 0.0, "force_noise": 0.0, "theta_quant": 0.0,
+         "theta0": theta_c}
+    thc = np.full(1500, theta_c)
+    thc[:300] = theta_c - 0.05  # start below and come to rest at theta_c
+    joint, valve = make_loop(make, version, q, p.valve, thc[0])
+    y = closed_loop(joint, valve, thc)
+    assert abs(y["omega"][-1]) < 1e-3
+    theta = y["theta_true"][-1]
+    tau_grav = -q["tau_g"] * math.sin(theta - q["theta_down"])
+    tau_hyd = q["r"] * (q["A_a"] * y["p_a"][-1] - q["A_b"] * y["p_b"][-1])
+    assert abs(tau_grav) > 0.3 * q["tau_g"]  # a real load
+    assert tau_hyd == pytest.approx(-tau_grav, rel=0.01)
+    assert y["force_true"][-1] * q["r"] == pytest.approx(tau_hyd, rel=1e-12)
+
+
+@pytest.mark.parametrize("name,value", [
+    ("J", 0.0), ("beta", -1.0), ("A_a", 0.0), ("A_b", -2e-4), ("V_dead_a", 0.0),
+    ("V_dead_b", float("nan")), ("p_s", 0.0), ("dp_lam", 0.0), ("h_int", 1e-3),
+    ("linear", 0.5), ("theta0", 10.0), ("seed", 1.5),
+])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_invalid_parameter_fails_with_its_name(builtin_fmus, version, name, value):
+    joint = Slave(builtin_fmus[("HydraulicJoint", version)], version, initialize=False)
+    try:
+        with pytest.raises(FMICallException):
+            joint.initialize({name: value})
+        assert any(re.search(rf"\b{name}\b", line) for line in joint.log), joint.log
+    finally:
+        joint.close()
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_any_input_gives_finite_outputs_and_nan_is_an_error(make, version):
+    joint = make("HydraulicJoint", version, PRESETS["finger"].plant)
+    u = np.concatenate([np.full(300, 1e300), np.full(300, -1e300), np.full(300, 3.0)])
+    y = open_loop(joint, u)
+    assert all(np.all(np.isfinite(v)) for v in y.values())
+    assert np.abs(y["spool"]).max() < 1.1  # saturated at the input
+    # a NaN command is refused (by the glue's SetReal, before the model's own
+    # NaN check in step() could see it), naming the variable
+    with pytest.raises(FMICallException):
+        joint.set({"valve_cmd": float("nan")})
+        joint.step()
+    assert any("valve_cmd" in line for line in joint.log), joint.log
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_model_description_no_feedthrough(builtin_fmus, version):
+    md = read_model_description(builtin_fmus[("HydraulicJoint", version)], validate=True)
+    outputs = {o.variable.name: o for o in md.outputs}
+    assert set(JOINT_OUT) <= set(outputs)
+    for name, o in outputs.items():
+        assert o.dependencies == [], name
+    units = {v.name: v.unit for v in md.modelVariables if v.causality == "output"}
+    assert units["p_a"] == "Pa" and units["theta"] == "rad" and units["force"] == "N"
