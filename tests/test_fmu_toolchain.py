@@ -237,6 +237,7 @@ def test_invalid_parameter_fails_init_naming_it(builtin_fmus, name, param, value
 def test_illegal_calls_and_bad_values(builtin_fmus, version):
     s = Slave(builtin_fmus["ValveController", version])
     try:
+        s.set(K_theta=20.0)
         with pytest.raises(FMICallException):
             s.step(1e-3)  # before initialization
         assert "illegal call in state 'instantiated'" in s.log_text
@@ -268,7 +269,7 @@ def test_initial_outputs_calculated_in_init_mode(builtin_fmus, version):
     s = Slave(builtin_fmus["ValveController", version])
     try:
         s.enter_init()
-        s.set(theta_c=0.02, force=1000.0)
+        s.set(K_theta=20.0, K_F=1e-4, theta_c=0.02, force=1000.0)
         # eq. (1) of seed 000: -20*(0 - 0.02) - 1e-4*1000
         assert s.get("valve_cmd") == pytest.approx(0.3, abs=1e-15)
     finally:

@@ -18,6 +18,9 @@
  * the current inputs at t_k (direct feedthrough from theta, theta_c, force);
  * step() commits y_k and theta_k as the filter memory for the next sample.
  *
+ * Defaults: the elbow preset of plants/hydraulic_joint (presets.py), which is
+ * also the HydraulicJoint default; other joints set their own gains.
+ *
  * Units: SI. The position unit is declared "rad"; for a linear DOF (the
  * shoulder) the same law applies with theta in m and K_theta in 1/m,
  * K_dtheta in s/m (the arithmetic is identical, see README.md).
@@ -51,12 +54,12 @@ typedef struct {
 #define DEFAULT_STEP 1e-3
 
 static const ilc_variable variables[] = {
-    {"K_theta", ILC_PARAMETER, ILC_FIXED, "1/rad", 20.0, "Position gain K_theta of eq. (1)",
+    {"K_theta", ILC_PARAMETER, ILC_FIXED, "1/rad", 6.0, "Position gain K_theta of eq. (1)",
      offsetof(valve_data, K_theta), NULL},
-    {"K_dtheta", ILC_PARAMETER, ILC_FIXED, "s/rad", 0.2, "Velocity gain K_dtheta of eq. (1)",
+    {"K_dtheta", ILC_PARAMETER, ILC_FIXED, "s/rad", 0.005, "Velocity gain K_dtheta of eq. (1)",
      offsetof(valve_data, K_dtheta), NULL},
-    {"K_F", ILC_PARAMETER, ILC_FIXED, "1/N", 1e-4, "Force gain K_F of eq. (1)", offsetof(valve_data, K_F), NULL},
-    {"f_vel", ILC_PARAMETER, ILC_FIXED, "Hz", 50.0, "Cutoff of the first-order velocity low-pass filter",
+    {"K_F", ILC_PARAMETER, ILC_FIXED, "1/N", 2e-5, "Force gain K_F of eq. (1)", offsetof(valve_data, K_F), NULL},
+    {"f_vel", ILC_PARAMETER, ILC_FIXED, "Hz", 30.0, "Cutoff of the first-order velocity low-pass filter",
      offsetof(valve_data, f_vel), NULL},
     {"v_max", ILC_PARAMETER, ILC_FIXED, "1", 1.0, "Saturation of the normalized valve command",
      offsetof(valve_data, v_max), NULL},
