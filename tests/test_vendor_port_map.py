@@ -1,0 +1,64 @@
+"""Port maps and the SI unit table (no FMU needed)."""
+import math
+
+import pytest
+
+from orchestrator.vendor.port_map import PortMapError, PortMapping, parse_port_map
+from orchestrator.vendor.si_units import UnitError, parse_unit
+
+
+@pytest.mark.parametrize("unit, factor, si", [
+    ("mm", 1e-3, "m"), ("deg", math.pi / 180, "rad"), ("deg/s", math.pi / 180, "rad/s"),
+    ("kN.m", 1e3, "N.m"), ("bar", 1e5, "Pa"), ("l/min", 1e-3 / 60, "m3/s"),
+    ("m.s-2", 1.0, "m/s2"), ("rpm", 2 * math.pi / 60, "rad/s"), ("N.s/m", 1.0, "N.s/m"),
+], ids=lambda x: str(x))
+def test_unit_factor_to_si(unit, factor, si):
+    u = parse_unit(unit)
+    assert u.factor == pytest.approx(factor, rel=1e-12)
+    assert u.si == si
+
+
+def test_same_quantity_in_different_spellings_is_compatible():
+    assert parse_unit("m.s-1").compatible(parse_unit("mm/s"))
+    assert parse_unit("N.m").compatible(parse_unit("Nm"))
+    assert not parse_unit("rad").compatible(parse_unit("m"))      # angle kept as a dimension
+    assert not parse_unit("N").compatible(parse_unit("N.m"))
+
+
+def test_degC_is_affine():
+    u = parse_unit("degC")
+    assert u.factor * 20.0 + u.offset == pytest.approx(293.15)
+
+
+def test_unknown_unit_symbol_names_where_and_the_valid_forms():
+    with pytest.raises(UnitError, match=r"s\.yaml:4: unknown unit symbol 'furlong'.*mm, kN"):
+        parse_unit("furlong", "s.yaml:4")
+
+
+def test_mapping_converts_fmu_value_to_si_and_back():
+    m = parse_port_map({"q": {"variable": "phi", "unit": "deg", "scale": -1.0, "offset": 0.1}}, "w")["q"]
+    g, o = m.affine()
+    assert g * 90.0 + o == pytest.approx(-math.pi / 2 + 0.1, rel=1e-14)
+    si = 0.3
+    fmu = (si - o) / g
+    assert fmu == pytest.approx(-(0.3 - 0.1) * 180 / math.pi)
+
+
+def test_transmission_scale_unit_gives_port_unit():
+    m = PortMapping("tau", "F", scale=0.05, scale_unit="m")
+    assert m.port_unit("N").compatible(parse_unit("N.m"))
+    assert m.affine("N") == (0.05, 0.0)
+
+
+@pytest.mark.parametrize("node, match", [
+    ({"q": {"var": "y"}}, r"w\.q: unknown key 'var'; valid keys: variable, scale, offset, unit, scale_unit"),
+    ({"q": {"scale": 2}}, r"w\.q\.variable: required"),
+    ({"q": {"variable": "y", "scale": 0}}, r"w\.q\.scale: must be non-zero"),
+    ({"q": {"variable": "y", "scale": "two"}}, r"w\.q\.scale: expected a number"),
+    ({"q": {"variable": "y", "unit": "parsec"}}, r"w\.q\.unit: .*unknown unit symbol 'parsec'"),
+    ({"q": "y", "p": "y"}, r"w\.p\.variable: 'y' is already mapped by port 'q'"),
+    (["q"], r"w: expected a mapping"),
+], ids=["key", "variable", "zero-scale", "nan-scale", "unit", "duplicate", "not-a-map"])
+def test_bad_port_map_entries_name_the_key(node, match):
+    with pytest.raises(PortMapError, match=match):
+        parse_port_map(node, "w")
