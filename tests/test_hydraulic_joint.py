@@ -259,7 +259,7 @@ def test_pressures_stay_between_tank_and_supply(make, version, preset):
 @pytest.mark.parametrize("version", VERSIONS)
 def test_substep_convergence(make, version, preset):
     """Halving h_int (1e-5 s -> 5e-6 s) moves theta by < 1e-8 rad over a 2 s
-    valve-driven run with a step and a 1-21 Hz chirp in valve command."""
+    valve-driven run with a step and a 1-11 Hz chirp in valve command."""
     q = PRESETS[preset].plant
     t = np.arange(2000) * DT
     u = np.where((t >= 0.1) & (t < 0.5), 0.05, 0.0) - np.where((t >= 0.5) & (t < 0.9), 0.05, 0.0)

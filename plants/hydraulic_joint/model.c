@@ -33,7 +33,9 @@
  * per communication step; the stiffest mode is the chamber pressure through
  * the laminar orifice region and the check valves (rate beta/V * dQ/dp),
  * which the default h_int keeps well inside the RK4 stability region for the
- * three presets of README.md. Sensor noise is drawn once per communication
+ * three presets of README.md (initialize refuses an h_int outside it). The
+ * initial chamber pressures straddle mid-supply with the piston force that
+ * holds gravity at theta0. Sensor noise is drawn once per communication
  * step from a xoshiro256** generator whose state lives in the data struct, so
  * reset and FMU state get/set repeat bit for bit.
  */
@@ -293,10 +295,10 @@ static int initialize(void *data, const ilc_logger *log) {
         FAIL("HydraulicJoint: parameter p_s = %g must exceed p_t = %g", m->p_s, m->p_t);
     if (!isfinite(m->theta_min) || !isfinite(m->theta_max) || !(m->theta_max > m->theta_min))
         FAIL("HydraulicJoint: parameter theta_max = %g must exceed theta_min = %g",
-                    m->theta_max, m->theta_min);
+             m->theta_max, m->theta_min);
     if (!isfinite(m->theta0) || m->theta0 < m->theta_min || m->theta0 > m->theta_max)
-        FAIL("HydraulicJoint: parameter theta0 = %g must lie in [theta_min, theta_max], theta_min = %g",
-                    m->theta0, m->theta_min);
+        FAIL("HydraulicJoint: parameter theta0 = %g must lie in [theta_min, theta_max] = [%g, %g]",
+             m->theta0, m->theta_min, m->theta_max);
     if (!isfinite(m->omega0) || !isfinite(m->tau_g) || !isfinite(m->theta_down))
         FAIL("HydraulicJoint: parameters omega0 = %g and tau_g = %g (and theta_down) must be finite",
                     m->omega0, m->tau_g);
@@ -358,11 +360,12 @@ static int step(void *data, double t, double dt, const ilc_logger *log) {
         return 1;
     }
     const double u = clamp(m->valve_cmd, -1.0, 1.0);
-    const double nsub = ceil(dt / m->h_int * (1.0 - 1e-12));
-    const double h = dt / nsub;
+    /* the 1e-12 keeps dt/h_int = 100.0000000001 (rounding) at 100 substeps */
+    const long nsub = (long)ceil(dt / m->h_int * (1.0 - 1e-12));
+    const double h = dt / (double)nsub;
     double x[NX];
     memcpy(x, m->x, sizeof x);
-    for (double k = 0; k < nsub; k++) rk4(m, u, x, h);
+    for (long k = 0; k < nsub; k++) rk4(m, u, x, h);
     for (int i = 0; i < NX; i++) {
         if (!isfinite(x[i])) {
             log->log(log->env, 2,

@@ -11,6 +11,13 @@ bore, a stroke, a moment arm and a valve rated flow.
 All values are SI (rad, m, kg·m², N·m, Pa, m³/s). Keys are the FMU variable
 names of ``model.c``; anything not listed keeps the FMU default (which is the
 elbow).
+
+>>> from plants.hydraulic_joint.presets import PRESETS
+>>> sorted(PRESETS)
+['elbow', 'finger', 'torso_bend']
+>>> elbow = PRESETS["elbow"]
+>>> round(elbow.plant["p_s"] / 1e6, 3), elbow.valve["K_theta"]
+(4.137, 6.0)
 """
 from __future__ import annotations
 
