@@ -11,6 +11,7 @@
  * or none of them (a well-behaved FMU). Each fault logs a line first, so the
  * tests can check that the last log lines survive the crash.
  */
+#define _POSIX_C_SOURCE 200112L /* setenv */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -23,7 +24,10 @@ typedef struct {
 } inst_t;
 
 #ifdef ONCE_PER_PROCESS
-static int live_instances = 0;
+/* Process-wide, not per library copy: importers unpack each instance's FMU
+ * into its own folder, so a static variable would not model a resource that
+ * is global to the process (a vendor runtime, a license handle). */
+static int live_instances(void) { const char *v = getenv("FAULTY_ONCE_LIVE"); return v && v[0] == '1'; }
 #endif
 
 #if defined(FAULT_CRASH) || defined(FAULT_HANG)
@@ -49,13 +53,13 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
     return NULL;
 #else
 #ifdef ONCE_PER_PROCESS
-    if (live_instances > 0) {
+    if (live_instances()) {
         if (cb && cb->logger)
             cb->logger(cb->componentEnvironment, name, fmi2Error, "log",
                        "only one instance per process is supported");
         return NULL;
     }
-    live_instances++;
+    setenv("FAULTY_ONCE_LIVE", "1", 1);
 #endif
     inst_t *c = (inst_t *)calloc(1, sizeof(inst_t));
     if (!c) return NULL;
@@ -69,7 +73,7 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
 
 void fmi2FreeInstance(fmi2Component c) {
 #ifdef ONCE_PER_PROCESS
-    if (c) live_instances--;
+    if (c) setenv("FAULTY_ONCE_LIVE", "0", 1);
 #endif
     free(c);
 }
