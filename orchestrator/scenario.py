@@ -339,6 +339,7 @@ class Scenario:
     report: dict = field(default_factory=dict)
     #: filled by orchestrator.wiring when the wiring is checked
     wiring: object = None
+    duration_line: int = 1
 
     def members(self, set_name: str | None) -> list[str] | None:
         return None if set_name is None else self.sets[set_name].members
@@ -569,7 +570,8 @@ def _build(root, path: Path, sha: str, probs: Problems, prefix: str = "") -> Sce
         units=units, sets=sets, sources=sources, connections=conns, record=record,
         campaign=camp, modules=_get_plain(root, "modules", []) or [],
         description=_get_plain(root, "description", "") or "",
-        report=_get_plain(root, "report", {}) or {})
+        report=_get_plain(root, "report", {}) or {},
+        duration_line=line_of(get(root, "duration_s")))
     return scen
 
 

@@ -42,7 +42,7 @@ def closest(name: str, options) -> str:
     return f"; did you mean '{m[0]}'?" if m else ""
 
 
-def valid_list(options, limit: int = 12) -> str:
+def valid_list(options, limit: int = 20) -> str:
     opts = sorted(str(o) for o in options)
     more = f", ... ({len(opts) - limit} more)" if len(opts) > limit else ""
     return ", ".join(opts[:limit]) + more if opts else "none"
@@ -94,6 +94,10 @@ class Spec:
         raise NotImplementedError
 
 
+def _article(word: str) -> str:
+    return ("an " if word[0] in "aeiou" else "a ") + word
+
+
 def _scalar_value(node):
     return plain(node) if isinstance(node, yaml.ScalarNode) else node
 
@@ -111,14 +115,14 @@ class Scalar(Spec):
 
     def check(self, node, path, probs):
         if not isinstance(node, yaml.ScalarNode):
-            probs.add(node, path, f"expected a {self._json[self.kind]}, got a "
+            probs.add(node, path, f"expected {_article(self._json[self.kind])}, got a "
                                   f"{'list' if isinstance(node, yaml.SequenceNode) else 'mapping'}")
             return
         v = plain(node)
         ok = isinstance(v, self._types[self.kind]) and not (
             self.kind in ("int", "number") and isinstance(v, bool))
         if not ok:
-            probs.add(node, path, f"expected a {self._json[self.kind]}, got {v!r}")
+            probs.add(node, path, f"expected {_article(self._json[self.kind])}, got {v!r}")
             return
         if self.enum is not None and v not in self.enum:
             probs.add(node, path, f"{v!r} is not allowed (valid: {valid_list(self.enum)})"
@@ -153,8 +157,9 @@ class Rate(Spec):
             return
         try:
             parse_rate(v)
-        except RateError as e:
-            probs.add(node, path, str(e))
+        except RateError:
+            probs.add(node, path, f"{v!r} is not a positive rational number of {self.what} "
+                                  f"(1000, 62.5 or '1000/3')")
 
     def schema(self):
         return {"anyOf": [{"type": "number", "exclusiveMinimum": 0},

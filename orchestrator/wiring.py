@@ -198,7 +198,7 @@ def check_wiring(scen: Scenario, probs: Problems) -> Wiring | None:
         base = base_rate(rates)
         nt = n_ticks(scen.duration_s, base)
     except RateError as e:
-        probs.add(1, "duration_s", str(e))
+        probs.add(scen.duration_line, "duration_s", str(e))
         return None
 
     # instances
@@ -264,7 +264,8 @@ def check_wiring(scen: Scenario, probs: Problems) -> Wiring | None:
     for (inst, port), ds in drivers.items():
         if len(ds) > 1 and (insts[inst].unit, port) not in reported:
             reported.add((insts[inst].unit, port))
-            ln = next((x for x in links if x.dst == inst and x.dst_port == port), None)
+            # reported at the last writer: the one that came in addition
+            ln = next((x for x in reversed(links) if x.dst == inst and x.dst_port == port), None)
             line = ln.conn.loc.line if ln else insts[inst].spec.loc.line
             key = ln.conn.key if ln else f"units.{insts[inst].unit}"
             probs.add(line, key, f"input {inst}.{port} has {len(ds)} writers: {'; '.join(ds)} "

@@ -1,0 +1,13 @@
+# An unknown key in a unit, with the closest valid key suggested.
+# expect 1: units.a.rates: unknown key (valid: builtin, fmi_version, fmu, for_each, inputs
+# expect 1: units.a.rates: did you mean 'rate'?
+# expect 2: units.a.rate: missing required key (communication rate, Hz)
+name: unknown_key
+duration_s: 1
+units:
+  a:
+    python: "orchestrator.mock_units:Gain"   # <- 2
+    rates: 100        # <- 1
+  b: {python: "orchestrator.mock_units:Sink", rate: 100}
+connections:
+  - a.y -> b.u

@@ -1,0 +1,85 @@
+"""Exact multi-rate timing: rational rates, base tick, one hour at 1000/250/120 Hz."""
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from orchestrator.engine import Engine
+from orchestrator.protocol import PlayerOps, Program, RecorderOps
+from orchestrator.schedule import (RateError, base_rate, n_samples, n_ticks, parse_rate,
+                                   period_ticks, tick_patterns, tick_time)
+
+
+def test_parse_rate_accepts_rationals_and_rejects_nonsense():
+    assert parse_rate(1000) == 1000
+    assert parse_rate("1000/3") == Fraction(1000, 3)
+    assert parse_rate(62.5) == Fraction(125, 2)
+    for bad in (0, -5, "abc", True, "1/0"):
+        with pytest.raises(RateError):
+            parse_rate(bad)
+
+
+@pytest.mark.parametrize("rates, base", [([1000, 250, 120], 3000), (["1000/3", 250], 1000),
+                                         ([120], 120), ([1000, "62.5"], 1000), ([7, 11], 77)],
+                         ids=["humanoid", "third", "single", "half", "coprime"])
+def test_base_rate_is_smallest_common_multiple(rates, base):
+    b = base_rate(rates)
+    assert b == base
+    for r in rates:
+        assert (b / parse_rate(r)).denominator == 1
+    # no smaller rate works: b / p for a prime factor p of b breaks one of them
+    for p in (2, 3, 5, 7, 11):
+        if (b / p).denominator == 1 and b / p > 0:
+            assert any((b / p / parse_rate(r)).denominator != 1 for r in rates)
+
+
+def test_duration_must_be_whole_ticks():
+    assert n_ticks(Fraction(1, 2), Fraction(3000)) == 1500
+    with pytest.raises(RateError):
+        n_ticks(Fraction(1, 7000), Fraction(3000))
+
+
+def test_one_hour_at_1000_250_120_hz_stays_exact():
+    """The engine plays a 120 Hz sample counter and records it at 1000, 250 and
+    120 Hz for one hour of simulated time (players and recorders only, no units):
+    sample counts, times and the held values are exact."""
+    rates = [Fraction(1000), Fraction(250), Fraction(120)]
+    base = base_rate(rates)
+    nt = n_ticks(3600, base)
+    assert nt == 3000 * 3600
+    per = [period_ticks(r, base) for r in rates]
+    assert per == [3, 12, 25]
+    counts = [n_samples(nt, p) for p in per]
+    assert counts == [3_600_000, 900_000, 432_000]
+    table = np.arange(counts[2], dtype=float)[:, None]     # row i holds i
+    sig = np.zeros(1)
+    recs = [RecorderOps(f"r{int(r)}", p, np.array([0]), np.zeros((c, 1)))
+            for r, p, c in zip(rates, per, counts)]
+    eng = Engine(Program(base, nt, sig, [], [PlayerOps("count", 25, table, np.array([0]))], recs))
+    eng.run(0, nt)
+    for j, (r, rec, c) in enumerate(zip(rates, recs, counts)):
+        assert eng.rows_recorded(j) == c
+        k = np.arange(c, dtype=np.int64) * rec.period_ticks
+        # the value held at tick k is the 120 Hz row floor(k / 25)
+        np.testing.assert_array_equal(rec.buffer[:, 0], (k // 25).astype(float))
+    # the last sample of each rate is at exactly 3600 - 1/rate s, and every
+    # hyperperiod (300 ticks = 0.1 s) the three clocks agree to the bit
+    for r, p, c in zip(rates, per, counts):
+        assert tick_time((c - 1) * p, base) == float(Fraction(3600) - 1 / r)
+    for k in range(0, nt, 300 * 997):
+        assert tick_time(k, base) == float(Fraction(k // 3, 1000)) == float(Fraction(k // 25, 120))
+    # accumulating the step instead drifts: what exact tick times avoid
+    acc = 0.0
+    for _ in range(432_000):
+        acc += 1 / 120
+    assert acc != 3600.0 and tick_time(nt, base) == 3600.0
+
+
+def test_tick_patterns_over_the_hyperperiod():
+    hp, pats = tick_patterns({"joint": 3, "ppi": 12, "cmd": 25}, ["cmd", "joint", "ppi"])
+    assert hp == 300
+    total = sum(len(p.ticks) for p in pats)
+    # ticks where at least one unit is due: multiples of 3 or of 25
+    assert total == len({k for k in range(300) if k % 3 == 0 or k % 25 == 0})
+    first = pats[0]
+    assert first.ticks[0] == 0 and first.due == ("cmd", "joint", "ppi")
