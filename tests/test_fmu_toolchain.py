@@ -240,7 +240,10 @@ def test_illegal_calls_and_bad_values(builtin_fmus, version):
         s.set(K_theta=20.0)
         with pytest.raises(FMICallException):
             s.step(1e-3)  # before initialization
-        assert "illegal call in state 'instantiated'" in s.log_text
+        assert "DoStep: illegal call in state 'instantiated'" in s.log_text
+        with pytest.raises(FMICallException):
+            s.get("valve_cmd")  # getters only from initialization mode on (FMI 2 sec. 4.2.4)
+        assert f"fmi{version}Get{'Real' if version == 2 else 'Float64'}: illegal call" in s.log_text
         s.initialize()
         with pytest.raises(FMICallException):
             s.set(K_theta=5.0)  # fixed parameter after initialization
