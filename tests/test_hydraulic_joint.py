@@ -322,11 +322,39 @@ def test_static_force_balance_against_gravity(make, version, preset, theta_c):
     y = closed_loop(joint, valve, thc)
     assert abs(y["omega"][-1]) < 1e-3
     theta = y["theta_true"][-1]
+    # eq. (1) at rest, where the spool has settled on the command v that
+    # makes up the leakage: theta = theta_c - (K_F F + v) / K_theta
+    offset = (p.valve["K_F"] * y["force"][-1] + y["spool"][-1]) / p.valve["K_theta"]
+    assert theta == pytest.approx(theta_c - offset, abs=1e-5)
     tau_grav = -q["tau_g"] * math.sin(theta - q["theta_down"])
     tau_hyd = q["r"] * (q["A_a"] * y["p_a"][-1] - q["A_b"] * y["p_b"][-1])
     assert abs(tau_grav) > 0.3 * q["tau_g"]  # a real load
     assert tau_hyd == pytest.approx(-tau_grav, rel=0.01)
     assert y["force_true"][-1] * q["r"] == pytest.approx(tau_hyd, rel=1e-12)
+
+
+#: A linear joint (the shoulder lift of sec. III-A): the elbow actuator lifting
+#: 5 kg (49 N) over 0.1 m; theta in m, J in kg, tau_g in N, K_theta in 1/m.
+LINEAR = {**PRESETS["elbow"].plant, "linear": 1.0, "J": 5.0, "tau_g": 49.0, "theta_min": 0.0,
+          "theta_max": 0.1, "theta0": 0.05, "b_visc": 50.0, "tau_coulomb": 0.0, "k_stop": 1e5,
+          "d_stop": 500.0, "theta_noise": 0.0, "force_noise": 0.0, "theta_quant": 0.0,
+          "r": 0.025}  # r must be ignored for a linear joint
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_linear_joint_tracks_and_carries_its_weight(make, version):
+    """linear = 1: theta in m, r ignored, the piston force carries tau_g (N)."""
+    valve = {"K_theta": 250.0, "K_dtheta": 0.0, "K_F": 0.0, "f_vel": 30.0, "v_max": 1.0}
+    thc = np.full(1000, 0.05)
+    thc[100:] = 0.052  # 2 mm: the command (0.5) stays unsaturated
+    joint, valve = make_loop(make, version, LINEAR, valve, thc[0])
+    y = closed_loop(joint, valve, thc)
+    assert y["theta_true"][-1] == pytest.approx(0.052, abs=5e-5)
+    # 63 % rise within twice 1/(K_theta * no-load speed) (about 31 ms)
+    speed = LINEAR["Q_rated"] * math.sqrt(LINEAR["p_s"] / 2 / LINEAR["dp_rated"]) / LINEAR["A_a"]
+    assert rise_time_63(y["theta_true"], thc) < 2.0 / (250.0 * speed)
+    f_hyd = LINEAR["A_a"] * y["p_a"][-1] - LINEAR["A_b"] * y["p_b"][-1]
+    assert f_hyd == pytest.approx(LINEAR["tau_g"], rel=0.01)
 
 
 @pytest.mark.parametrize("name,value", [
