@@ -235,6 +235,7 @@ class System:
         self.signals = np.array(slots, dtype=float)
         for name, (ins, outs) in self._python_scaled.items():
             self.units[name].bind(self.signals, ins, outs)
+        self._initial_signals = self.signals.copy()
         self.program = Program(self.base_rate, self.n_ticks, self.signals, ops, players, recs,
                                delays)
         self.engine = Engine(self.program)
@@ -327,6 +328,8 @@ class System:
                 u = self.units[op.name]
                 if isinstance(u, FmuUnit):
                     op.binding = u.binding()
+            # a new engine takes the current signals as its initial ones: restore them first
+            self.signals[:] = self._initial_signals
             self.engine = Engine(self.program)
         self.engine.reset_counters()
 
