@@ -378,3 +378,34 @@ def test_cli_builds_all(tmp_path):
     assert proc.returncode == 0, proc.stderr
     listed = [Path(line).name for line in proc.stdout.split()]
     assert listed == [f"{n}{s}.fmu" for n in BUILTIN_MODELS for s in ("", "_fmi3")]
+
+
+@MODELS
+def test_fmi3_variable_dependencies_match_model_structure(builtin_fmus, name):
+    from ctypes import byref, c_int, c_size_t, c_uint32
+
+    path = builtin_fmus[name, 3]
+    md = fmpy.read_model_description(str(path))
+    s = Slave(path)
+
+    def dependencies(vr: int) -> list[int]:
+        # raw calls: fmpy 0.3.32's getNumberOfVariableDependencies passes a type to byref
+        n = c_size_t()
+        s.fmu.fmi3GetNumberOfVariableDependencies(s.fmu.component, vr, byref(n))
+        k = n.value
+        ind, idx_dep, idx_ind, kinds = (c_uint32 * k)(), (c_size_t * k)(), (c_size_t * k)(), (c_int * k)()
+        s.fmu.fmi3GetVariableDependencies(s.fmu.component, vr, idx_dep, ind, idx_ind, kinds, k)
+        assert all(kind == 5 for kind in kinds)  # fmi3Dependent
+        return sorted(ind)
+
+    try:
+        for unknown in md.outputs:
+            assert dependencies(unknown.variable.valueReference) == \
+                sorted(d.valueReference for d in unknown.dependencies)
+        for v in md.modelVariables:
+            if v.causality == "input":
+                assert dependencies(v.valueReference) == []
+        with pytest.raises(FMICallException):
+            dependencies(10_000)
+    finally:
+        s.close()

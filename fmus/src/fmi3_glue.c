@@ -262,9 +262,12 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueRef
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
                                                size_t *nDependencies)
 {
-    (void)valueReference;
-    (void)nDependencies;
-    UNSUPPORTED("fmi3GetNumberOfVariableDependencies (see ModelStructure)", 1);
+    long n;
+    if (!instance || !nDependencies) return fmi3Error;
+    n = glue_dependencies(INST, valueReference, NULL, 0);
+    if (n < 0) return fmi3Error;
+    *nDependencies = (size_t)n;
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
@@ -272,13 +275,22 @@ fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference
                                        size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[],
                                        size_t nDependencies)
 {
-    (void)dependent;
-    (void)elementIndicesOfDependent;
-    (void)independents;
-    (void)elementIndicesOfIndependents;
-    (void)dependencyKinds;
-    (void)nDependencies;
-    UNSUPPORTED("fmi3GetVariableDependencies (see ModelStructure)", 1);
+    long n, i;
+    if (!instance) return fmi3Error;
+    n = glue_dependencies(INST, dependent, independents, nDependencies);
+    if (n < 0) return fmi3Error;
+    if ((size_t)n != nDependencies) {
+        glue_log(INST, GST_ERROR, "fmi3GetVariableDependencies: nDependencies = %lu, but value reference %u has %ld.",
+                 (unsigned long)nDependencies, (unsigned int)dependent, n);
+        return fmi3Error;
+    }
+    for (i = 0; i < n; i++) {
+        /* scalars only; the model may be nonlinear in its inputs */
+        if (elementIndicesOfDependent) elementIndicesOfDependent[i] = 0;
+        if (elementIndicesOfIndependents) elementIndicesOfIndependents[i] = 0;
+        if (dependencyKinds) dependencyKinds[i] = fmi3Dependent;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState)

@@ -425,6 +425,38 @@ glue_status glue_deserialize(glue_instance *inst, const unsigned char *buf, size
     return GST_OK;
 }
 
+long glue_dependencies(glue_instance *inst, unsigned int vr, unsigned int out[], size_t max)
+{
+    const ilc_model *m = inst->model;
+    const char *p;
+    long count = 0;
+    if (vr == 0) return 0; /* time */
+    if (vr > m->n_variables) {
+        glue_log(inst, GST_ERROR, "variable dependencies: unknown value reference %u (valid: 0..%u).", vr,
+                 (unsigned int)m->n_variables);
+        return -1;
+    }
+    p = m->variables[vr - 1].depends;
+    while (p && *p) {
+        size_t len, j;
+        while (*p == ' ') p++;
+        len = strcspn(p, " ");
+        if (len == 0) break;
+        for (j = 0; j < m->n_variables; j++) {
+            if (strlen(m->variables[j].name) == len && strncmp(m->variables[j].name, p, len) == 0) break;
+        }
+        if (j == m->n_variables) {
+            glue_log(inst, GST_ERROR, "variable dependencies: '%s' names an unknown variable.",
+                     m->variables[vr - 1].name);
+            return -1;
+        }
+        if ((size_t)count < max && out) out[count] = (unsigned int)(j + 1);
+        count++;
+        p += len;
+    }
+    return count;
+}
+
 glue_status glue_unsupported(glue_instance *inst, const char *fname, size_t n)
 {
     if (n == 0) return GST_OK;

@@ -112,6 +112,10 @@ glue_status glue_free_state(glue_instance *inst, void **state);
 size_t glue_state_size(const glue_instance *inst);
 glue_status glue_serialize(glue_instance *inst, const void *state, unsigned char *buf, size_t size);
 glue_status glue_deserialize(glue_instance *inst, const unsigned char *buf, size_t size, void **state);
+/* Value references of the inputs with direct feedthrough to variable vr (its
+ * `depends` list), written to out[0..max-1]; returns their count, or -1 (after
+ * logging) for an unknown value reference or an unknown name in depends. */
+long glue_dependencies(glue_instance *inst, unsigned int vr, unsigned int out[], size_t max);
 /* Error for a call of a variable type or feature this glue does not provide. */
 glue_status glue_unsupported(glue_instance *inst, const char *fname, size_t n);
 
