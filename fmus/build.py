@@ -203,8 +203,8 @@ def build_fmu(name_or_model_dir: str | Path, fmi_version: int, out_dir: Path | N
     Examples
     --------
     >>> import tempfile
-    >>> out = build_fmu("ValveController", 2, Path(tempfile.mkdtemp()))
-    >>> out.name
+    >>> with tempfile.TemporaryDirectory() as out:
+    ...     build_fmu("ValveController", 2, Path(out)).name
     'ValveController.fmu'
     """
     _check_version(fmi_version)

@@ -37,7 +37,8 @@ class Slave:
     --------
     >>> from fmus.build import build_fmu
     >>> import tempfile
-    >>> s = Slave(build_fmu("ValveController", 3, Path(tempfile.mkdtemp())))
+    >>> with tempfile.TemporaryDirectory() as out:
+    ...     s = Slave(build_fmu("ValveController", 3, Path(out)))
     >>> s.set(K_theta=20.0, theta_c=0.01); s.initialize(); s.get("valve_cmd")
     0.2
     >>> s.close()
