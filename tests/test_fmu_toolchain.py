@@ -293,6 +293,34 @@ def test_logging_respects_logging_on(builtin_fmus, version):
         loud.close()
 
 
+@VERSIONS
+def test_debug_logging_categories(builtin_fmus, version):
+    s = Slave(builtin_fmus["ValveController", version], logging_on=True)
+    try:
+        s.fmu.setDebugLogging(False, ["logEvents"])  # info off, errors still reported
+        s.initialize()
+        assert s.messages == []
+        with pytest.raises(FMICallException):
+            s.fmu.setDebugLogging(True, ["logEverything"])
+        assert "unknown log category 'logEverything'" in s.log_text
+    finally:
+        s.close()
+
+
+@VERSIONS
+def test_communication_point_tolerance(builtin_fmus, version):
+    """A master's tick time k*h may differ from t + h by rounding; 1e-9 relative is accepted."""
+    s = Slave(builtin_fmus["ValveController", version])
+    try:
+        s.initialize()
+        s.step(1e-3, t=0.0)
+        s.step(1e-3, t=1e-3 * (1 + 1e-12))  # accepted, and becomes the FMU's time
+        with pytest.raises(FMICallException):
+            s.step(1e-3, t=2e-3 * (1 + 1e-6))
+    finally:
+        s.close()
+
+
 # --------------------------------------------------------------------- build
 
 
