@@ -136,7 +136,7 @@ def run_campaign(scenario: Scenario, rundir: RunDir, *, system: System | None = 
                     rec["metric"], rec["next_tables"] = out.metric, _merged(res.tables, out.tables)
                     rec["block_state"] = [_get_state(b) for b in blocks]
                     rundir.write_trial(res, out.metric, rec["next_tables"], rec["block_state"],
-                                       out.signals)
+                                       out.signals, out.info, out.stop)
                     rec["info"], rec["stop"] = out.info, out.stop
                 entry, m = _entry(res, rec["metric"], rec.get("info", {}))
                 entries.append(entry)
@@ -196,7 +196,8 @@ def run_campaign(scenario: Scenario, rundir: RunDir, *, system: System | None = 
                 rundir.write_summary(summary(False))
                 break
             nxt = _merged(res.tables, out.tables)
-            rundir.write_trial(res, out.metric, nxt, [_get_state(b) for b in blocks], out.signals)
+            rundir.write_trial(res, out.metric, nxt, [_get_state(b) for b in blocks], out.signals,
+                               out.info, out.stop)
             entry, m = _entry(res, out.metric, out.info)
             entries.append(entry)
             metrics.append(m)

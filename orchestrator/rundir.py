@@ -126,7 +126,8 @@ class RunDir:
 
     def write_trial(self, result: TrialResult, metric: float | None = None,
                     next_tables: dict | None = None, block_state: list | None = None,
-                    derived: dict | None = None) -> Path:
+                    derived: dict | None = None, info: dict | None = None,
+                    stop: str | None = None) -> Path:
         """Write (or rewrite) one trial file atomically."""
         path = self.trial_path(result.index)
         tmp = path.with_name(path.name + f".tmp{os.getpid()}")
@@ -136,6 +137,8 @@ class RunDir:
             f.attrs["t_end"] = result.t_end
             f.attrs["error"] = "" if result.error is None else str(result.error)
             f.attrs["metric"] = np.nan if metric is None else float(metric)
+            f.attrs["info"] = json.dumps(_jsonable(info or {}))
+            f.attrs["stop"] = stop or ""
             tg = f.create_group("time")
             for r, t in result.time.items():
                 d = tg.create_dataset(r, data=t)
@@ -197,8 +200,11 @@ class RunDir:
             res = TrialResult(int(f.attrs["index"]), time_, signals, rec_of, members, units,
                               tables, str(f.attrs["status"]), None, float(f.attrs["t_end"]))
             res.extra["error_text"] = str(f.attrs["error"])
+            info = json.loads(f.attrs.get("info", "{}"))
+            stop = str(f.attrs.get("stop", "")) or None
         return {"result": res, "metric": None if np.isnan(metric) else metric,
-                "next_tables": nxt, "block_state": state, "derived": derived}
+                "next_tables": nxt, "block_state": state, "derived": derived,
+                "info": info, "stop": stop}
 
     def write_best(self, tables: dict, index: int) -> None:
         path = self.path / "best_command.h5"

@@ -1,0 +1,204 @@
+"""Campaigns: ILC through the block registry, the stop rule, best command,
+resume after an interruption, a failing block, stages."""
+import json
+import textwrap
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from orchestrator.campaign import run_campaign, run_study
+from orchestrator.registry import BlockOutput, register_block, register_stage
+from orchestrator.rundir import RunDir
+from orchestrator.scenario import load_scenario
+
+DEMO = Path("scenarios/demo_joint.yaml").resolve()
+MOCK = "orchestrator.mock_units"
+INTERRUPT = {"at": None}
+
+
+@register_block("test_scripted_metric")
+class Scripted:
+    """Returns scripted metrics and shifts the command by +1 each trial."""
+
+    def __init__(self, settings, context):
+        self.metrics = list(settings["metrics"])
+
+    def update(self, result, state):
+        t = result.tables["cmd"] + 1.0
+        return BlockOutput(tables={"cmd": t}, metric=self.metrics[result.index])
+
+
+@register_block("test_interrupt")
+class Interrupt:
+    def __init__(self, settings, context):
+        pass
+
+    def update(self, result, state):
+        if INTERRUPT["at"] == result.index:
+            raise KeyboardInterrupt
+        if INTERRUPT["at"] == -result.index - 1:
+            raise ValueError("estimator diverged")
+        return BlockOutput()
+
+
+@register_stage("test_make_command")
+def make_command(ctx):
+    n = ctx.scenario.sources["cmd"].rate * ctx.scenario.duration_s
+    return {"tables": {"cmd": np.full((int(n), 1), float(ctx.settings["level"]))}, "level": 1}
+
+
+def demo_copy(tmp_path, extra_block=None, max_trials=None):
+    text = DEMO.read_text().replace("file: demo/", f"file: {DEMO.parent}/demo/")
+    if extra_block:
+        text = text.replace("  blocks:\n", f"  blocks:\n    - block: {extra_block}\n")
+    if max_trials:
+        text = text.replace("max_trials: 8", f"max_trials: {max_trials}")
+    p = tmp_path / "demo.yaml"
+    p.write_text(text)
+    return load_scenario(p)
+
+
+def mock_scenario(tmp_path, body):
+    p = tmp_path / "m.yaml"
+    p.write_text(textwrap.dedent(f"""
+        name: mock_campaign
+        duration_s: 1
+        units:
+          sink: {{python: "{MOCK}:Sink", rate: 10}}
+        sources:
+          cmd: {{rate: 10, ports: {{u: u}}}}
+        connections:
+          - cmd.u -> sink.u
+        record:
+          r: {{rate: 10, signals: [sink.echo]}}
+        """) + textwrap.dedent(body))
+    return load_scenario(p)
+
+
+def test_demo_ilc_reduces_the_error_and_keeps_the_best_command(tmp_path):
+    s = demo_copy(tmp_path, max_trials=5)
+    r = run_campaign(s, RunDir(tmp_path / "run"))
+    errs = [t["error"] for t in r.summary["trials"]]
+    assert r.status == "ok" and len(errs) == 5
+    # P-type ILC on a stable, well-filtered loop: the first updates contract the error
+    assert errs[1] < 0.85 * errs[0] and errs[3] < 0.6 * errs[0]
+    best = r.summary["best_trial"]
+    assert errs[best] == min(errs)
+    with h5py.File(tmp_path / "run/best_command.h5") as f:
+        best_cmd = f["tables/command"][()]
+    with h5py.File(tmp_path / f"run/trials/trial_{best:03d}.h5") as f:
+        np.testing.assert_array_equal(best_cmd, f["tables/command"][()])
+    for key in ("scenario", "trials", "best_trial", "stopped_because", "wall_time_s"):
+        assert key in r.summary
+
+
+def test_stop_rule_stops_at_the_first_rise_and_keeps_the_best(tmp_path):
+    s = mock_scenario(tmp_path, """
+        campaign:
+          max_trials: 10
+          blocks:
+            - block: test_scripted_metric
+              settings: {metrics: [5.0, 3.0, 2.0, 2.5, 1.0, 0.5]}
+        """)
+    r = run_campaign(s, RunDir(tmp_path / "run"))
+    assert [t["error"] for t in r.summary["trials"]] == [5.0, 3.0, 2.0, 2.5]
+    assert r.summary["stopped_because"] == "error-increased"
+    assert r.summary["best_trial"] == 2
+    np.testing.assert_array_equal(r.best_tables["cmd"], np.full((10, 1), 2.0))
+    s.campaign.stop = "max-trials"
+    s.campaign.max_trials = 6
+    r = run_campaign(s, RunDir(tmp_path / "run2"))
+    assert r.summary["n_trials"] == 6 and r.summary["stopped_because"] == "max-trials"
+    assert r.summary["best_trial"] == 5
+
+
+def test_resume_after_an_interruption_gives_the_uninterrupted_result(tmp_path):
+    INTERRUPT["at"] = None
+    full = run_campaign(demo_copy(tmp_path, "test_interrupt", 5), RunDir(tmp_path / "full"))
+    INTERRUPT["at"] = 2
+    rd = RunDir(tmp_path / "cut")
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(demo_copy(tmp_path, "test_interrupt", 5), rd)
+    assert rd.finished_trials() == [0, 1, 2]     # trial 2's signals are on disk
+    assert rd.read_trial(2)["next_tables"] is None
+    assert rd.summary()["status"] == "running" and len(rd.summary()["trials"]) == 2
+    INTERRUPT["at"] = None
+    resumed = run_campaign(demo_copy(tmp_path, "test_interrupt", 5), rd, resume=True)
+    a, b = full.summary, resumed.summary
+    assert [t["error"] for t in a["trials"]] == [t["error"] for t in b["trials"]]
+    assert a["best_trial"] == b["best_trial"] and a["stopped_because"] == b["stopped_because"]
+    last = a["n_trials"] - 1
+    fa, fb = RunDir(tmp_path / "full").read_trial(last), rd.read_trial(last)
+    np.testing.assert_array_equal(fa["next_tables"]["command"], fb["next_tables"]["command"])
+    np.testing.assert_array_equal(fa["result"].signals["joint.theta"],
+                                  fb["result"].signals["joint.theta"])
+    # resuming a finished campaign runs nothing more
+    again = run_campaign(demo_copy(tmp_path, "test_interrupt", 5), rd, resume=True)
+    assert again.summary["trials"] == b["trials"]
+
+
+def test_a_failing_block_fails_the_campaign_and_keeps_the_trials(tmp_path):
+    INTERRUPT["at"] = -2          # raise ValueError after trial 1
+    try:
+        r = run_campaign(demo_copy(tmp_path, "test_interrupt", 5), RunDir(tmp_path / "run"))
+    finally:
+        INTERRUPT["at"] = None
+    assert r.status == "failed" and r.summary["stopped_because"] == "failed"
+    assert "estimator diverged" in r.summary["message"]
+    assert RunDir(tmp_path / "run").finished_trials() == [0, 1]
+
+
+def test_a_failing_trial_stops_the_campaign(tmp_path):
+    p = tmp_path / "f.yaml"
+    p.write_text(textwrap.dedent(f"""
+        name: failing
+        duration_s: 1
+        units:
+          bad: {{python: "{MOCK}:FailAt", rate: 10, parameters: {{t_fail: 0.5}}, inputs: {{u: 1.0}}}}
+        record:
+          r: {{rate: 10, signals: [bad.y]}}
+        campaign:
+          max_trials: 3
+        """))
+    r = run_campaign(load_scenario(p), RunDir(tmp_path / "run"))
+    assert r.status == "failed" and r.summary["stopped_because"] == "failed"
+    assert "unit 'bad' failed at t=0.5 s" in r.summary["message"]
+    assert r.summary["trials"][0]["status"] == "failed"
+    rec = RunDir(tmp_path / "run").read_trial(0)
+    assert len(rec["result"].signals["bad.y"]) == 6           # t = 0 .. 0.5 s kept
+
+
+def test_stages_pass_tables_and_apply_overrides(tmp_path):
+    s = mock_scenario(tmp_path, """
+        campaign:
+          max_trials: 2
+          stop: max-trials
+          blocks:
+            - block: test_scripted_metric
+              settings: {metrics: [1.0, 0.5]}
+        stages:
+          - name: start
+            kind: test_make_command
+            settings: {level: 3.0}
+          - name: learn
+            kind: campaign
+            tables_from: [start]
+          - name: shorter
+            kind: trial
+            overrides: {duration_s: 0.5}
+        """)
+    assert [st.name for st in s.stages] == ["start", "learn", "shorter"]
+    assert s.stages[2].scenario.duration_s == 0.5 and s.stages[1].scenario.duration_s == 1
+    status, msg = run_study(s, tmp_path / "study")
+    assert status == "ok", msg
+    study = json.loads((tmp_path / "study/study.json").read_text())
+    assert [st["status"] for st in study["stages"]] == ["ok", "ok", "ok"]
+    learn = RunDir(tmp_path / "study/learn")
+    first = learn.read_trial(0)["result"]
+    np.testing.assert_array_equal(first.signals["sink.echo"], np.full(10, 3.0))
+    np.testing.assert_array_equal(learn.read_trial(1)["result"].signals["sink.echo"], np.full(10, 4.0))
+    short = RunDir(tmp_path / "study/shorter").read_trial(0)["result"]
+    assert len(short.signals["sink.echo"]) == 5
+    assert json.loads((tmp_path / "study/start/outputs.json").read_text())["level"] == 1
