@@ -340,6 +340,8 @@ class Scenario:
     #: filled by orchestrator.wiring when the wiring is checked
     wiring: object = None
     duration_line: int = 1
+    #: non-fatal findings (vendor FMU warnings), printed by cosim check
+    warnings: list[str] = field(default_factory=list)
 
     def members(self, set_name: str | None) -> list[str] | None:
         return None if set_name is None else self.sets[set_name].members

@@ -65,6 +65,8 @@ class UnitInterface:
     model_identifier: str = ""
     #: for python units: a factory building a fresh instance
     factory: object = None
+    #: FMU inputs/outputs that are not Real/Float64 (not connectable; keep their start)
+    non_real: dict[str, PortSpec] = field(default_factory=dict)
 
     def port(self, name: str) -> PortSpec | None:
         return self.inputs.get(name) or self.outputs.get(name) or self.parameters.get(name)
@@ -84,7 +86,7 @@ def fmu_interface(path: Path) -> UnitInterface:
         raise ValueError(f"{path}: not a co-simulation FMU (model exchange only: "
                          f"use kind: model_exchange)")
     version = int(str(md.fmiVersion).split(".")[0])
-    ins, outs, pars = {}, {}, {}
+    ins, outs, pars, non_real = {}, {}, {}, {}
     by_name = {}
     for v in md.modelVariables:
         unit = v.unit or (v.declaredType.unit if getattr(v, "declaredType", None) is not None
@@ -98,7 +100,9 @@ def fmu_interface(path: Path) -> UnitInterface:
         ps = PortSpec(v.name, v.causality, unit, start, v.type, v.variability or "",
                       v.description or "", v.valueReference)
         by_name[v.name] = ps
-        if v.causality == "input":
+        if v.causality in ("input", "output") and v.type not in _SI_REAL:
+            non_real[v.name] = ps
+        elif v.causality == "input":
             ins[v.name] = ps
         elif v.causality == "output":
             outs[v.name] = ps
@@ -114,7 +118,7 @@ def fmu_interface(path: Path) -> UnitInterface:
             ft[name] = {d.name for d in u.dependencies if d.name in ins}
     return UnitInterface(ins, outs, pars, ft, "fmu", version, Path(path),
                          bool(md.coSimulation.canGetAndSetFMUstate),
-                         md.coSimulation.modelIdentifier)
+                         md.coSimulation.modelIdentifier, non_real=non_real)
 
 
 def load_factory(spec: str):

@@ -127,17 +127,17 @@ def fmu_path(spec: UnitSpec):
 
 
 def apply_port_map(iface: UnitInterface, spec: UnitSpec) -> UnitInterface:
-    """Rename FMU variables to scenario ports through the vendor port map."""
+    """Rename FMU variables to scenario ports through the vendor port map
+    (:mod:`orchestrator.vendor.port_map`); SI = gain * fmu value + offset."""
     try:
-        from .vendor.port_map import parse_port_map
+        from .vendor.port_map import as_port_map
     except ImportError:
         raise ValueError("port_map: needs orchestrator.vendor.port_map, not available yet") from None
-    mapping = parse_port_map(spec.port_map, str(spec.port_map_loc))
-    by_var = {}
-    for port, pm in mapping.items():
-        by_var[pm.variable] = (port, pm)
+    mapping = as_port_map(spec.port_map, f"{spec.port_map_loc} units.{spec.name}.port_map")
+    by_var = {pm.variable: (port, pm) for port, pm in mapping.items()}
     out = UnitInterface({}, {}, {}, {}, iface.kind, iface.fmi_version, iface.path,
                         iface.can_get_set_state, iface.model_identifier)
+    out.non_real = dict(iface.non_real)
     rename = {}
     for group in ("inputs", "outputs", "parameters"):
         for name, ps in getattr(iface, group).items():
@@ -145,33 +145,40 @@ def apply_port_map(iface: UnitInterface, spec: UnitSpec) -> UnitInterface:
             rename[name] = port
             new = PortSpec(port, ps.causality, ps.unit, ps.start, ps.type, ps.variability,
                            ps.description, ps.vr)
-            if pm is not None:
-                new.scale = float(getattr(pm, "scale", 1.0))
-                new.offset = float(getattr(pm, "offset", 0.0))
-                new.unit = getattr(pm, "si_unit", None) or getattr(pm, "unit", None) or ps.unit
+            if pm is not None and group != "parameters":
+                new.scale, new.offset = pm.affine(ps.unit)
+                new.unit = pm.port_unit(ps.unit).si
             getattr(out, group)[port] = new
     out.feedthrough = {rename[o]: {rename[i] for i in deps} for o, deps in iface.feedthrough.items()}
     return out
 
 
 def vendor_unit(spec: UnitSpec, instance_name: str, parameters: dict | None = None):
-    """A model-exchange or out-of-process unit from orchestrator.vendor."""
+    """A model-exchange or out-of-process unit from orchestrator.vendor.
+
+    Their parameters are FMU variable names in the FMU's own units.
+    """
     path = fmu_path(spec)
-    if spec.kind == "model_exchange":
+    where = f"{spec.port_map_loc} units.{spec.name}.port_map"
+    pmap = spec.port_map
+    if pmap:
+        from .vendor.port_map import as_port_map
+        pmap = as_port_map(pmap, where)
+    if spec.isolate:
         try:
-            from .vendor.model_exchange import ModelExchangeUnit
+            from .vendor.isolated import IsolatedFmuUnit
         except ImportError:
-            raise ValueError("kind: model_exchange needs orchestrator.vendor.model_exchange, "
-                             "not available yet") from None
-        return ModelExchangeUnit(path, spec.rate, parameters or {}, spec.port_map,
-                                 name=instance_name)
+            raise ValueError("isolate: true needs orchestrator.vendor.isolated, not available "
+                             "yet") from None
+        return IsolatedFmuUnit(path, spec.rate, parameters or {}, pmap or None,
+                               timeout_s=spec.timeout_s or 10.0, name=instance_name,
+                               kind="ME" if spec.kind == "model_exchange" else None)
     try:
-        from .vendor.isolated import IsolatedFmuUnit
+        from .vendor.model_exchange import ModelExchangeUnit
     except ImportError:
-        raise ValueError("isolate: true needs orchestrator.vendor.isolated, not available yet") \
-            from None
-    return IsolatedFmuUnit(path, spec.rate, parameters or {}, spec.port_map,
-                           timeout_s=spec.timeout_s, name=instance_name)
+        raise ValueError("kind: model_exchange needs orchestrator.vendor.model_exchange, "
+                         "not available yet") from None
+    return ModelExchangeUnit(path, spec.rate, parameters or {}, pmap or None, name=instance_name)
 
 
 def _unit_key(scen: Scenario, unit: str) -> str:
@@ -181,7 +188,10 @@ def _unit_key(scen: Scenario, unit: str) -> str:
 def check_wiring(scen: Scenario, probs: Problems) -> Wiring | None:
     """Resolve and check the wiring; problems go to ``probs``; sets ``scen.wiring``."""
     ifaces: dict[str, UnitInterface] = {}
+    vendor_failed = _vendor_checks(scen, probs)
     for name, spec in scen.units.items():
+        if name in vendor_failed:
+            continue
         try:
             ifaces[name] = describe_unit(spec)
         except Exception as e:  # noqa: BLE001 - any failure to load a unit is a scenario problem
@@ -189,7 +199,6 @@ def check_wiring(scen: Scenario, probs: Problems) -> Wiring | None:
                       f"{type(e).__name__}: {e}")
     if len(ifaces) != len(scen.units):
         return None
-    _vendor_checks(scen, ifaces, probs)
 
     # timing
     try:
@@ -315,21 +324,56 @@ def check_wiring(scen: Scenario, probs: Problems) -> Wiring | None:
     return w
 
 
-def _vendor_checks(scen: Scenario, ifaces, probs: Problems):
-    for name, spec in scen.units.items():
-        if spec.fmu is None:
-            continue
+def _used_ports(scen: Scenario, unit: str) -> tuple[set[str], set[str]]:
+    ins, outs = set(scen.units[unit].inputs), set()
+    for c in scen.connections:
+        if c.dst.unit == unit:
+            ins.add(c.dst.port)
+        if c.src.unit == unit:
+            outs.add(c.src.port)
+    for r in scen.record.values():
+        for ep, _ in r.signals:
+            if ep.unit == unit:
+                outs.add(ep.port)
+    return ins, outs
+
+
+def _vendor_checks(scen: Scenario, probs: Problems) -> set[str]:
+    """:func:`orchestrator.vendor.check.check_fmu` on every ``fmu:`` unit against
+    the role the scenario gives it; returns the units with errors."""
+    failed = set()
+    units = [(n, s) for n, s in scen.units.items() if s.fmu is not None and s.fmu.is_file()]
+    if not units:
+        return failed
+    try:
+        from .vendor.check import FmuRole, check_fmu
+        from .vendor.port_map import as_port_map
+    except ImportError:
+        return failed
+    for name, spec in units:
+        ins, outs = _used_ports(scen, name)
+        params = {p: float(pv.value) for p, pv in spec.parameters.items() if pv.column is None}
         try:
-            from .vendor.check import FmuRole, check_fmu
-        except ImportError:
-            return
-        try:
-            role = FmuRole(inputs=[], outputs=[], parameters={}, rate=spec.rate)
-            problems = check_fmu(spec.fmu, role, port_map=None)
-        except Exception:  # noqa: BLE001 - the vendor check is advisory until its API settles
+            pmap = as_port_map(spec.port_map, f"{spec.port_map_loc} units.{name}.port_map") \
+                if spec.port_map else None
+        except ValueError as e:
+            probs.add((spec.port_map_loc or spec.loc).line, f"units.{name}.port_map", str(e))
+            failed.add(name)
             continue
-        for p in problems or []:
-            probs.add(spec.loc.line, f"units.{name}.fmu", str(getattr(p, "message", p)))
+        role = FmuRole(inputs=sorted(ins), outputs=sorted(outs), parameters=params,
+                       rate=spec.rate, kinds=("ME",) if spec.kind == "model_exchange" else
+                       (("CS", "ME") if spec.isolate else ("CS",)), where="")
+        for p in check_fmu(spec.fmu, role, port_map=pmap):
+            if getattr(p, "severity", "error") != "error":
+                scen.warnings.append(f"{spec.loc}: units.{name}: {p}")
+                continue
+            where = str(p.where).lstrip(".")
+            line = (spec.port_map_loc.line if where.startswith("port_map") and spec.port_map_loc
+                    else spec.loc.line)
+            sugg = f" (the FMU offers: {', '.join(p.suggestions)})" if p.suggestions else ""
+            probs.add(line, f"units.{name}" + (f".{where}" if where else ""), p.message + sugg)
+            failed.add(name)
+    return failed
 
 
 def _ports_text(iface: UnitInterface, group: str) -> str:
@@ -348,6 +392,10 @@ def _resolve_connection(scen, c: ConnectionSpec, insts, ifaces, layouts, probs) 
         probs.add(line, key, f"no unit '{dst.unit}' (valid: {valid_list(names)}){closest(dst.unit, names)}")
         return []
     dspec, difa = scen.units[dst.unit], ifaces[dst.unit]
+    if dst.port in difa.non_real:
+        probs.add(line, key, f"type mismatch: '{dst}' is {difa.non_real[dst.port].type}; only "
+                             f"Real/Float64 ports can be connected")
+        return []
     if dst.port not in difa.inputs:
         if dst.port in difa.outputs:
             probs.add(line, key, f"causality: '{dst}' is an output; a connection ends at an "
@@ -377,6 +425,10 @@ def _resolve_connection(scen, c: ConnectionSpec, insts, ifaces, layouts, probs) 
         sunit_ports = None
     elif src.unit in scen.units:
         sspec, sifa = scen.units[src.unit], ifaces[src.unit]
+        if src.port in sifa.non_real:
+            probs.add(line, key, f"type mismatch: '{src}' is {sifa.non_real[src.port].type}; only "
+                                 f"Real/Float64 ports can be connected")
+            return []
         if src.port not in sifa.outputs:
             if src.port in sifa.inputs:
                 probs.add(line, key, f"causality: '{src}' is an input; a connection starts at an "
