@@ -389,6 +389,16 @@ def test_any_input_gives_finite_outputs_and_nan_is_an_error(make, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+def test_non_finite_state_is_an_error_not_a_nan_output(make, version):
+    """A start velocity of 1e300 rad/s overflows the chamber flows: the step
+    fails with a log message instead of handing out inf/NaN."""
+    joint = make("HydraulicJoint", version, {"omega0": 1e300})
+    with pytest.raises(FMICallException):
+        joint.step()
+    assert any("non-finite state" in line for line in joint.log), joint.log
+
+
+@pytest.mark.parametrize("version", VERSIONS)
 def test_model_description_no_feedthrough(builtin_fmus, version):
     md = read_model_description(builtin_fmus[("HydraulicJoint", version)], validate=True)
     outputs = {o.variable.name: o for o in md.outputs}
