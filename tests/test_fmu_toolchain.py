@@ -268,6 +268,27 @@ def test_illegal_calls_and_bad_values(builtin_fmus, version):
 
 
 @VERSIONS
+def test_model_step_failure_enters_error_state(builtin_fmus, version):
+    s = Slave(builtin_fmus["ValveController", version])
+    try:
+        s.set(theta=1e308)
+        s.initialize()
+        s.step(1e-3)
+        s.set(theta=-1e308)  # finite, but the backward difference overflows
+        with pytest.raises(FMICallException):
+            s.step(1e-3)
+        assert "filtered velocity became non-finite at t = 0.001 s" in s.log_text
+        with pytest.raises(FMICallException):
+            s.step(1e-3, t=0.001)  # error state: no more steps
+        assert "illegal call in state 'error'" in s.log_text
+        s.reset()  # reset leaves the error state
+        s.initialize()
+        s.step(1e-3)
+    finally:
+        s.close()
+
+
+@VERSIONS
 def test_initial_outputs_calculated_in_init_mode(builtin_fmus, version):
     s = Slave(builtin_fmus["ValveController", version])
     try:
