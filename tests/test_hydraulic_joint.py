@@ -192,7 +192,7 @@ def test_step_response_is_second_order_plus_delay(make, version, preset):
                                  bounds=([1e-9, 1e-5, 0.5, 0.0], [1.0, 10.0, 2.0, 0.05]))
     a2, a1, a0, delay = fit.x
     rms = math.sqrt(np.mean(fit.fun ** 2))
-    assert rms < 0.05 * abs(du), f"fit RMS {rms:.3g} rad is not < 5 % of the {du} rad step"
+    assert rms < 0.02 * abs(du), f"fit RMS {rms:.3g} rad is not < 2 % of the {du} rad step"
     # physically sensible: near-unit static gain (the loop integrates through
     # the actuator), positive damping, no more than a few ms of delay from
     # the spool and the velocity filter, and well damped (zeta >= 0.6)
@@ -205,7 +205,7 @@ def test_step_response_is_second_order_plus_delay(make, version, preset):
     q = p.plant
     speed = q["Q_rated"] * math.sqrt(q["p_s"] / 2 / q["dp_rated"]) / (q["A_a"] * q["r"])
     tau_expected = 1.0 / (p.valve["K_theta"] * speed)
-    assert 0.5 < (a1 / a0) / tau_expected < 2.5, (a1 / a0, tau_expected)
+    assert 0.6 < (a1 / a0) / tau_expected < 1.3, (a1 / a0, tau_expected)
 
 
 @pytest.mark.parametrize("preset", ["torso_bend", "elbow", "finger"])
