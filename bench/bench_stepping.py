@@ -1,17 +1,21 @@
 """Wall time of the humanoid stepping case: the C floor, the orchestrator's
-compiled engine, and a hand-written fmpy loop, measured side by side.
+trial, its engine alone, and a hand-written fmpy loop, measured side by side.
 
 Usage (from the repo root)::
 
-    python bench/bench_stepping.py --fmu-dir DIR            # full run
-    python bench/bench_stepping.py --fmu-dir DIR --quick    # fewer, shorter runs
+    python bench/bench_stepping.py                  # full run (~30 min on 2 busy cores)
+    python bench/bench_stepping.py --quick          # 10 s trials, 3 reps, short scaling
+    python bench/bench_stepping.py --fmu-dir DIR    # other HydraulicJoint/ValveController FMUs
 
-The case is in ``bench/humanoid_case.py``. Timings are of the stepping loop
-only (FMU instantiation and initialization excluded on every side), the
-repetitions are interleaved (floor, engine, floor, engine, ...) because the
-machine is shared, and min and median are printed. The floor's and the fmpy
-loop's recordings are compared bit for bit with the engine's, so all three
-provably do the same work.
+The case is in ``bench/humanoid_case.py``. Timed: the stepping only (FMU
+instantiation and initialization excluded on every side; the orchestrator's
+``run_trial`` includes its unit reset and signal collection). Repetitions
+are interleaved (floor, orchestrator, engine, floor, ...) because the machine
+is shared; min and median are printed, of wall time and of process CPU time
+(CPU time is far less disturbed by other processes on a loaded machine). The
+recordings of the floor, the orchestrator trial and the fmpy loop are
+compared bit for bit with the engine's, so all of them provably do the same
+work.
 """
 from __future__ import annotations
 
@@ -40,13 +44,88 @@ def build_floor(tmp: str) -> str:
     return exe
 
 
+SCENARIO = """\
+# the bench case as a scenario of the orchestrator (written by bench_stepping.py)
+name: bench_humanoid
+seed: 1
+duration_s: {seconds!r}
+sets:
+  joints:
+    members: [{members}]
+units:
+  joint:
+    builtin: HydraulicJoint
+    fmi_version: {fmi}
+    for_each: joints
+    rate: 1000
+    parameters: {{seed: 1}}        # the FMU default, as in the floor
+  valve:
+    builtin: ValveController
+    fmi_version: {fmi}
+    for_each: joints
+    rate: 1000
+sources:
+  command:
+    file: command.csv
+    rate: 120
+    for_each: joints
+    ports: {{theta_c: "theta_c_{{member}}"}}
+connections:
+  - command.theta_c -> valve.theta_c
+  - joint.theta -> valve.theta
+  - joint.force -> valve.force
+  - valve.valve_cmd -> joint.valve_cmd
+record:
+  fast:
+    rate: 1000
+    signals: [joint.theta, command.theta_c]
+"""
+
+
+class OrchestratorTrial:
+    """The same case through the orchestrator's own API: scenario -> System ->
+    run_trial (reset of every unit, chunked engine runs, signal collection)."""
+
+    def __init__(self, d: Path, table: np.ndarray, seconds: float, fmi: int):
+        from orchestrator.scenario import load_scenario
+        from orchestrator.system import System
+        n = table.shape[1]
+        members = [f"j{j}" for j in range(n)]
+        np.savetxt(d / "command.csv", table, delimiter=",", comments="", fmt="%.17g",
+                   header=",".join(f"theta_c_{m}" for m in members))
+        (d / "scenario.yaml").write_text(SCENARIO.format(seconds=seconds, fmi=fmi,
+                                                         members=", ".join(members)))
+        self.system = System(load_scenario(d / "scenario.yaml"))
+        self.result = None
+        self.index = 0
+
+    def time(self) -> tuple[float, float]:
+        from orchestrator.trial import run_trial
+        c0, t0 = time.process_time(), time.perf_counter()
+        self.result = run_trial(self.system, self.index)
+        dt = time.perf_counter() - t0, time.process_time() - c0
+        if self.result.status != "ok":
+            raise RuntimeError(f"orchestrator trial failed: {self.result.error}")
+        self.index += 1
+        return dt
+
+    def recording(self) -> np.ndarray:
+        return np.hstack([self.result.signals["joint.theta"],
+                          self.result.signals["command.theta_c"]])
+
+    def close(self):
+        self.system.close()
+
+
 class Case:
     """One (n joints, seconds) case, ready to be timed repeatedly."""
 
-    def __init__(self, joint, ctrl, n, seconds, tmp, exe):
+    def __init__(self, joint, ctrl, n, seconds, tmp, exe, orchestrator=False):
         self.n, self.seconds = n, seconds
         self.table = hc.command_table(n, seconds)
         d = Path(tempfile.mkdtemp(prefix=f"case{n}_{seconds}_", dir=tmp))
+        self.orch = OrchestratorTrial(d, self.table, seconds, joint.version) \
+            if orchestrator else None
         cmd = d / "cmd.bin"
         self.table.tofile(cmd)
         self.rec_file = d / "floor_rec.bin"
@@ -57,37 +136,43 @@ class Case:
         self.slaves.snapshot()
         self.prog, self.engine = hc.engine_trial(self.slaves, self.table, seconds)
 
-    def time_floor(self) -> float:
+    def time_floor(self) -> tuple[float, float]:
         out = subprocess.run(self.floor_cmd, check=True, capture_output=True, text=True).stdout
-        return float(out.split()[1])
+        w = out.split()
+        return float(w[1]), float(w[3])
 
     def floor_recording(self) -> np.ndarray:
         return np.fromfile(self.rec_file).reshape(-1, 2 * self.n)
 
-    def time_engine(self) -> float:
+    def time_engine(self) -> tuple[float, float]:
         self.slaves.restore()
         self.engine.reset_counters()
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         self.engine.run(0, self.prog.n_ticks)
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
 
     def engine_recording(self) -> np.ndarray:
         return self.prog.recorders[0].buffer[:self.engine.rows_recorded(0)]
 
     def close(self):
         self.slaves.close()
+        if self.orch is not None:
+            self.orch.close()
 
 
 def stats(xs):
     return min(xs), statistics.median(xs)
 
 
-def interleaved(case: Case, reps: int):
-    floor, eng = [], []
+def interleaved(case: Case, reps: int) -> dict[str, list[tuple[float, float]]]:
+    """{"floor"|"orchestrator"|"engine": [(wall s, cpu s) per rep]}"""
+    out = {"floor": [], "orchestrator": [], "engine": []}
     for _ in range(reps):
-        floor.append(case.time_floor())
-        eng.append(case.time_engine())
-    return floor, eng
+        out["floor"].append(case.time_floor())
+        if case.orch is not None:
+            out["orchestrator"].append(case.orch.time())
+        out["engine"].append(case.time_engine())
+    return {k: v for k, v in out.items() if v}
 
 
 def check_same(a: np.ndarray, b: np.ndarray, what: str) -> str:
@@ -135,36 +220,62 @@ def python_callback_cost(steps: int = 30000) -> tuple[float, float, float]:
     return t_cb, t_py, t_ret
 
 
-def side_by_side(joint, ctrl, n, T, reps, fmpy_T, tmp, exe, title):
-    """Floor, engine (interleaved) and the fmpy loop on one case; prints them."""
-    print(f"\n## {title}")
-    case = Case(joint, ctrl, n, T, tmp, exe)
-    floor, eng = interleaved(case, reps)
+LABELS = {"floor": "floor (C)", "orchestrator": "orchestrator run_trial",
+          "engine": "engine.run alone"}
+
+
+def print_times(times: dict, fmpy: tuple[float, float] | None, fmpy_T: float, T: float,
+                reps: int) -> None:
+    print(f"{'':24s}{'wall min':>10s}{'median':>9s}{'cpu min':>10s}{'median':>9s}   "
+          f"({reps} interleaved reps, s)")
+    for k, v in times.items():
+        (wmin, wmed), (cmin, cmed) = stats([x[0] for x in v]), stats([x[1] for x in v])
+        print(f"{LABELS[k]:24s}{wmin:10.3f}{wmed:9.3f}{cmin:10.3f}{cmed:9.3f}")
+    if fmpy is not None:
+        print(f"{'fmpy loop (scaled)':24s}{fmpy[0]:10.3f}{'':9s}{fmpy[1]:10.3f}{'':9s}   "
+              f"(ran {fmpy_T:g} s of simulated time, x{T / fmpy_T:g})")
+    floor = times["floor"]
+    for k in ("orchestrator", "engine"):
+        if k not in times:
+            continue
+        for i, what in ((0, "wall"), (1, "cpu ")):
+            f = [x[i] for x in floor]
+            o = [x[i] for x in times[k]]
+            paired = [a / b for a, b in zip(o, f)]
+            print(f"ratio {k}/floor {what}: min/min {min(o) / min(f):.3f}, median/median "
+                  f"{statistics.median(o) / statistics.median(f):.3f}, paired per rep: "
+                  f"min {min(paired):.3f} median {statistics.median(paired):.3f}"
+                  + ("   (target <= 1.3)" if k == "orchestrator" else ""))
+    if fmpy is not None:
+        fw, fc = min(x[0] for x in floor), min(x[1] for x in floor)
+        print(f"ratio fmpy/floor: wall {fmpy[0] / fw:.1f}, cpu {fmpy[1] / fc:.1f} (vs floor min)")
+
+
+def side_by_side(joint, ctrl, n, T, reps, fmpy_T, tmp, exe, title, orchestrator=False):
+    """Floor, orchestrator, engine (interleaved) and the fmpy loop on one case."""
+    print(f"\n## {title}", flush=True)
+    case = Case(joint, ctrl, n, T, tmp, exe, orchestrator=orchestrator)
+    times = interleaved(case, reps)
     print(check_same(case.floor_recording(), case.engine_recording(), "floor vs engine"))
+    if case.orch is not None:
+        print(check_same(case.floor_recording(), case.orch.recording(),
+                         "floor vs orchestrator trial"))
     fmpy_T = min(fmpy_T, T)
     case.slaves.restore()
-    t0 = time.perf_counter()
+    c0, t0 = time.process_time(), time.perf_counter()
     rec = hc.fmpy_loop(case.slaves, case.table, fmpy_T)
-    t_fmpy = (time.perf_counter() - t0) * T / fmpy_T
+    fmpy = ((time.perf_counter() - t0) * T / fmpy_T, (time.process_time() - c0) * T / fmpy_T)
     print(check_same(rec, case.engine_recording()[:rec.shape[0]],
                      f"fmpy loop ({fmpy_T:g} s) vs engine"))
     case.close()
-    fmin, fmed = stats(floor)
-    emin, emed = stats(eng)
-    paired = [e / f for e, f in zip(eng, floor)]
+    print_times(times, fmpy, fmpy_T, T, reps)
     n_calls = 2 * n * 3 * int(round(T * 1000))      # set, get, doStep per unit per step
-    print(f"{'':24s}{'min s':>10s}{'median s':>10s}   ({reps} interleaved reps)")
-    print(f"{'floor (C)':24s}{fmin:10.3f}{fmed:10.3f}")
-    print(f"{'engine (orchestrator)':24s}{emin:10.3f}{emed:10.3f}")
-    print(f"{'fmpy loop (scaled)':24s}{t_fmpy:10.3f}{'':>10s}   "
-          f"(ran {fmpy_T:g} s of simulated time, x{T / fmpy_T:g})")
-    print(f"ratio engine/floor: min/min {emin / fmin:.3f}, median/median {emed / fmed:.3f}, "
-          f"paired per rep: min {min(paired):.3f}, median {statistics.median(paired):.3f}"
-          f"  (target <= 1.3)")
-    print(f"ratio fmpy/floor:   {t_fmpy / fmin:.1f} (vs floor min), "
-          f"{t_fmpy / fmed:.1f} (vs floor median)")
-    print(f"engine overhead over the floor: {(emin - fmin) / n_calls * 1e9:.1f} ns per FMI "
-          f"call (min - min; {n_calls:,} calls); floor: {fmin / n_calls * 1e9:.1f} ns per call")
+    f = min(x[1] for x in times["floor"])
+    e = min(x[1] for x in times["engine"])
+    print(f"engine overhead over the floor (cpu, min - min): {(e - f) / n_calls * 1e9:.1f} ns "
+          f"per FMI call over {n_calls:,} calls; the floor itself: {f / n_calls * 1e9:.1f} ns "
+          f"per call")
+    return times
 
 
 def main(argv=None):
@@ -189,50 +300,64 @@ def main(argv=None):
         print(f"# FMI {args.fmi}: {joint.path}  {ctrl.path}")
         exe = build_floor(tmp)
         n, T = args.joints, args.seconds
-        side_by_side(joint, ctrl, n, T, args.reps, args.fmpy_seconds, tmp, exe,
-                     f"reference case: {n} {hc.JOINT} + {n} {hc.CTRL} at 1 kHz, {n} commands "
-                     f"at 120 Hz, {T:g} s; positions + commands recorded at 1 kHz")
+        ref = side_by_side(joint, ctrl, n, T, args.reps, args.fmpy_seconds, tmp, exe,
+                           f"reference case: {n} {hc.JOINT} + {n} {hc.CTRL} at 1 kHz, {n} "
+                           f"commands at 120 Hz, {T:g} s; every joint's position and command "
+                           f"recorded at 1 kHz", orchestrator=True)
         lj, lc = hc.find_fmus(args.fmu_dir, args.fmi, tmp, hc.LIGHT)
         side_by_side(lj, lc, n, T, args.reps, 5 * args.fmpy_seconds, tmp, exe,
-                     f"overhead stress case: the same schedule with {2 * n} cheap "
-                     f"{hc.CTRL} instances (see humanoid_case.LIGHT), {T:g} s")
+                     f"overhead stress case: the same schedule with {2 * n} cheap {hc.CTRL} "
+                     f"instances (humanoid_case.LIGHT; no scenario for it, so no "
+                     f"orchestrator trial), {T:g} s")
 
         t_cb, t_py, t_ret = python_callback_cost()
         print(f"\nPython-unit callback from the C loop: {t_cb * 1e6:.2f} us per call "
               f"(a direct Python method call: {t_py * 1e6:.2f} us); the alternative, "
               f"returning to Python at every tick: {t_ret * 1e6:.2f} us per tick for the "
               f"Engine.run call alone")
-
         if args.no_scaling:
             return
-        # -- scaling (the reference case) ---------------------------------------------
-        reps = 3
-        T_n = 2.0 if args.quick else 5.0
-        rows = [("joints", n_j, T_n) for n_j in (1, 10, 37, 100)]
-        lengths = (2.0, 5.0, 10.0) if args.quick else (5.0, 10.0, 30.0)
-        rows += [("seconds", 37, T_l) for T_l in lengths]
-        results = {}
-        for _, n_j, T_c in rows:
-            if (n_j, T_c) not in results:
-                c = Case(joint, ctrl, n_j, T_c, tmp, exe)
-                f, e = interleaved(c, reps)
-                c.close()
-                results[(n_j, T_c)] = (min(f), min(e))
-        for kind, title in (("joints", f"cost vs number of joints ({T_n:g} s each)"),
-                            ("seconds", "cost vs trial length (37 joints)")):
-            print(f"\n## {title}, {reps} interleaved reps, min")
-            print(f"{'joints':>7s}{'sim s':>7s}{'floor s':>10s}{'engine s':>10s}"
-                  f"{'ratio':>7s}{'floor ms/(joint*s)':>20s}{'engine ms/(joint*s)':>21s}")
-            per = []
-            for k2, n_j, T_c in rows:
-                if k2 != kind:
-                    continue
-                f, e = results[(n_j, T_c)]
-                per.append(e / (n_j * T_c))
-                print(f"{n_j:7d}{T_c:7g}{f:10.3f}{e:10.3f}{e / f:7.3f}"
-                      f"{f / (n_j * T_c) * 1e3:20.2f}{e / (n_j * T_c) * 1e3:21.2f}")
-            print(f"linearity: engine cost per joint-second (ms) varies by "
-                  f"x{max(per) / min(per):.3f} (max/min) over the {kind} range")
+        scaling(joint, ctrl, tmp, exe, args, ref)
+
+
+def scaling(joint, ctrl, tmp, exe, args, ref):
+    """Cost vs number of joints and vs trial length (cpu time, min of reps)."""
+    reps = 3
+    T_n = 2.0 if args.quick else 5.0
+    rows = [("joints", n_j, T_n) for n_j in (1, 10, 37, 100)]
+    lengths = (2.0, 5.0, 10.0) if args.quick else (5.0, 10.0, 30.0)
+    rows += [("seconds", 37, T_l) for T_l in lengths]
+    results = {}
+    if args.joints == 37:
+        results[(37, args.seconds)] = ref          # already measured above
+    for _, n_j, T_c in rows:
+        if (n_j, T_c) not in results:
+            print(f"  scaling: {n_j} joints, {T_c:g} s ...", flush=True)
+            c = Case(joint, ctrl, n_j, T_c, tmp, exe, orchestrator=True)
+            results[(n_j, T_c)] = interleaved(c, reps)
+            c.close()
+    for kind, title in (("joints", f"cost vs number of joints ({T_n:g} s each)"),
+                        ("seconds", "cost vs trial length (37 joints)")):
+        print(f"\n## {title}: cpu s, min of >= {reps} interleaved reps "
+              f"(wall min in parentheses)")
+        print(f"{'joints':>7s}{'sim s':>7s}{'floor':>16s}{'orchestrator':>16s}{'engine':>16s}"
+              f"{'orch/floor':>11s}   cpu ms per joint-second:  floor    orch")
+        per_f, per_o = [], []
+        for k2, n_j, T_c in rows:
+            if k2 != kind:
+                continue
+            r = results[(n_j, T_c)]
+            m = {k: (min(x[1] for x in v), min(x[0] for x in v)) for k, v in r.items()}
+            js = n_j * T_c
+            per_f.append(m["floor"][0] / js)
+            per_o.append(m["orchestrator"][0] / js)
+            cells = "".join(f"{m[k][0]:8.3f} ({m[k][1]:5.2f})" for k in
+                            ("floor", "orchestrator", "engine"))
+            print(f"{n_j:7d}{T_c:7g}{cells}{m['orchestrator'][0] / m['floor'][0]:11.3f}"
+                  f"{'':26s}{per_f[-1] * 1e3:8.2f}{per_o[-1] * 1e3:8.2f}")
+        print(f"linearity: cpu cost per joint-second varies by x{max(per_f) / min(per_f):.3f} "
+              f"(floor) and x{max(per_o) / min(per_o):.3f} (orchestrator), max/min over the "
+              f"{kind} range")
 
 
 if __name__ == "__main__":

@@ -15,8 +15,9 @@
  *     DoStep(t, h) every joint, then every controller
  *
  * Usage: floor CONFIG   (key value lines, written by bench_stepping.py)
- * Prints "stepping_s <seconds>" for the stepping loop only (instantiation
- * and initialization excluded, as in the orchestrator measurement).
+ * Prints "stepping_s <wall s> cpu_s <process CPU s>" for the stepping loop
+ * only (instantiation and initialization excluded, as in the orchestrator
+ * measurement).
  */
 #define _POSIX_C_SOURCE 200809L
 #include <dlfcn.h>
@@ -235,9 +236,14 @@ int main(int argc, char **argv)
     double *u = calloc((size_t)N, sizeof(double));          /* controller outputs */
     double *in = malloc(sizeof(double) * (size_t)(ny + 1));
     double *rec = malloc(sizeof(double) * (size_t)(n_steps * 2 * N));
+    if (!cmd || !y || !u || !in || !rec)
+        die("out of memory");
+    /* touch the recording before timing: the engine's buffer is preallocated too */
+    memset(rec, 0, sizeof(double) * (size_t)(n_steps * 2 * N));
 
-    struct timespec t0, t1;
+    struct timespec t0, t1, c0, c1;
     clock_gettime(CLOCK_MONOTONIC, &t0);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
     for (long n = 0; n < n_steps; n++) {
         long row = n * unit_ticks / cmd_ticks;
         if (row >= n_rows)
@@ -264,8 +270,11 @@ int main(int argc, char **argv)
         for (int j = 0; j < N; j++)
             step(&ctrl, cc[j], t);
     }
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
     clock_gettime(CLOCK_MONOTONIC, &t1);
-    printf("stepping_s %.6f\n", (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec));
+    printf("stepping_s %.6f cpu_s %.6f\n",
+           (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec),
+           (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec));
     if (rec_file[0]) {
         f = fopen(rec_file, "wb");
         if (!f || fwrite(rec, sizeof(double), (size_t)(n_steps * 2 * N), f) != (size_t)(n_steps * 2 * N))
