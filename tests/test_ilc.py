@@ -61,11 +61,12 @@ def test_error_contracts_at_the_frequency_wise_rate():
     g = plant(impulse)[:, 0]
     w = 2 * np.pi * f0 / FS
     G = np.sum(g * np.exp(-1j * w * np.arange(g.size)))
-    F = 1 / (1 + (f0 / UPDATE["cutoff_hz"]) ** (2 * UPDATE["order"]))  # forward-backward Butterworth
+    # forward-backward bilinear Butterworth: |G|^2 with the tan frequency warping
+    F = 1 / (1 + (np.tan(np.pi * f0 / FS) / np.tan(np.pi * UPDATE["cutoff_hz"] / FS)) ** (2 * UPDATE["order"]))
     predicted = abs(1 - UPDATE["gamma"] * F * G * np.exp(1j * w * UPDATE["lead"]))
     measured = np.array(rms[1:]) / np.array(rms[:-1])
     assert 0.3 < predicted < 0.9  # a test that is neither trivial convergence nor none
-    np.testing.assert_allclose(measured, predicted, rtol=0.02)
+    np.testing.assert_allclose(measured, predicted, rtol=0.005)
 
 
 def test_metric_is_mean_of_joint_rms():
@@ -130,3 +131,63 @@ def test_limits_leave_feasible_command_alone_and_reject_bad_limits():
         CommandLimits(lower=[1.0], upper=[0.0], rate=[1.0])
     with pytest.raises(ValueError, match="shape"):
         enforce_limits(np.zeros((10, 3)), CommandLimits(lower=[0], upper=[1], rate=[1]), fs=FS)
+
+
+# ---- seed 001, section 5: u(k+1) = Q (u(k) + L eps(k)) ----------------------------------------
+from controllers.ilc.ql import (QLFilter, butterworth_ba, forward_backward, forward_backward_matrix,  # noqa: E402
+                                lead_weighting, shift_matrix, tukey_ramp)
+
+
+def test_q_matrix_and_forward_backward_operation_agree():
+    b, a = butterworth_ba(250.0, 10.0, 2)
+    x = np.random.default_rng(3).standard_normal((500, 2))
+    QQ = forward_backward_matrix(500, b, a)
+    np.testing.assert_allclose(forward_backward(x, b, a), QQ @ x, atol=1e-12)
+    np.testing.assert_allclose(QQ, QQ.T, atol=1e-15)  # Qbar^T Qbar is symmetric
+    # zero phase: a mid-record sinusoid comes out in phase, scaled by |Qbar|^2
+    t = np.arange(2000) / 250.0
+    s = np.sin(2 * np.pi * 8.0 * t)
+    # bilinear-transform Butterworth: |Qbar|^2 = 1/(1 + (tan(pi f/fs)/tan(pi fc/fs))^(2 order))
+    g2 = 1 / (1 + (np.tan(np.pi * 8.0 / 250.0) / np.tan(np.pi * 10.0 / 250.0)) ** 4)
+    np.testing.assert_allclose(forward_backward(s, b, a)[500:1500], g2 * s[500:1500], atol=1e-6)
+
+
+def test_tukey_ramp_is_matlab_tukeywin_first_half():
+    r, alpha = 100, 0.95
+    x = np.linspace(0, 1, 2 * r)  # MATLAB tukeywin definition
+    ref = np.where(x < alpha / 2, 0.5 * (1 + np.cos(2 * np.pi / alpha * (x - alpha / 2))), 1.0)
+    np.testing.assert_allclose(tukey_ramp(r, alpha), ref[:r], atol=1e-12)
+
+
+def test_weighting_zero_on_leads_one_in_middle():
+    n, s, e, r = 1000, 120, 80, 100
+    w = lead_weighting(n, s=s, e=e, r=r, alpha=0.95)
+    assert w.shape == (n,)
+    assert np.all(w[:s + 1] == 0) and np.all(w[n - e - 1:] == 0)
+    assert np.all(w[s + r:n - e - r] == 1.0)
+    assert np.all(np.diff(w[s:s + r]) >= 0) and np.all((w >= 0) & (w <= 1))
+    np.testing.assert_allclose(w[s:s + r], w[n - e - r:n - e][::-1])
+    with pytest.raises(ValueError, match="too short"):
+        lead_weighting(100, s=10, e=10, r=50, alpha=0.95)
+
+
+def test_shift_matrix_end_padding_eq18():
+    L = shift_matrix(8, 0.9, 5)
+    eps = np.arange(8.0)
+    np.testing.assert_allclose(L @ eps, 0.9 * np.array([5, 6, 7, 7, 7, 7, 7, 7.0]))
+    assert np.count_nonzero(L[:, -1]) == 6  # rows N-1-delta .. N-1 all read the last sample
+
+
+def test_ql_update_equals_lifted_matrices():
+    b, a = butterworth_ba(250.0, 30.0, 4)
+    n = 400
+    f = QLFilter(gamma=0.9, delta=5, b=b, a=a, weights=lead_weighting(n, s=30, e=30, r=100, alpha=0.95))
+    rng = np.random.default_rng(4)
+    u, eps = rng.standard_normal(n), rng.standard_normal(n)
+    Q, L = f.matrices()
+    np.testing.assert_allclose(f.update(u, eps), Q @ (u + L @ eps), atol=1e-12)
+    both = f.update(np.column_stack([u, eps]), np.column_stack([eps, u]))  # x and y axes at once
+    np.testing.assert_allclose(both[:, 1], Q @ (eps + L @ u), atol=1e-12)
+    assert np.all(f.update(u, eps)[:30] == 0)  # nothing is learnt on the lead-in
+    with pytest.raises(ValueError, match="400 samples"):
+        f.update(u[:-1], eps[:-1])

@@ -1,0 +1,109 @@
+"""Lifted-system analysis of seed 001, eq. (12)-(17), against independent
+computations: time-domain filtering, the frequency-domain bound, and the
+paper's own numbers (33)."""
+import control
+import numpy as np
+import pytest
+from scipy import signal
+
+from controllers.ilc.lifted import (convergence, frequency_convergence, iteration_matrix, max_singular_value,
+                                    pulse_response, toeplitz_matrix)
+from controllers.ilc.ql import QLFilter, butterworth_ba, lead_weighting
+
+FS = 250.0  # IRC5 sample rate, Ts = 4 ms
+# seed 001, eq. (3): Tr,i(q) = q^-5 b / (1 - a q^-1)
+MOTORS = [(0.03527, 0.9647), (0.03425, 0.9656), (0.02748, 0.9728)]
+PAPER_SIGMA = [0.90, 0.91, 0.93]  # eq. (33)
+
+
+def motor(b, a):
+    return control.tf([b], [1, -a, 0, 0, 0, 0], dt=1 / FS)
+
+
+@pytest.mark.parametrize("kind", ["tf", "ss", "dlti", "ba"])
+def test_toeplitz_matrix_reproduces_filtering(kind):
+    G = control.tf([0.02, 0.01], [1, -1.5, 0.7], dt=1 / FS)
+    sys = {"tf": G, "ss": control.ss(G), "dlti": signal.dlti([0.02, 0.01], [1, -1.5, 0.7], dt=1 / FS),
+           "ba": ([0, 0.02, 0.01], [1, -1.5, 0.7])}[kind]
+    u = np.random.default_rng(1).standard_normal(300)
+    y = signal.lfilter([0, 0.02, 0.01], [1, -1.5, 0.7], u)
+    np.testing.assert_allclose(toeplitz_matrix(sys, 300) @ u, y, atol=1e-10)
+
+
+def test_continuous_or_mimo_systems_are_rejected():
+    with pytest.raises(ValueError, match="discrete"):
+        pulse_response(control.tf([1], [1, 1]), 10)
+    with pytest.raises(ValueError, match="SISO"):
+        pulse_response(control.ss(np.eye(2) * 0.5, np.eye(2), np.eye(2), np.zeros((2, 2)), dt=0.004), 10)
+
+
+@pytest.fixture(scope="module")
+def q10():
+    return butterworth_ba(FS, 10.0, 2)  # case 1: 2nd-order Butterworth, 10 Hz
+
+
+@pytest.mark.parametrize("i", [0, 1, 2], ids=["motor1", "motor2", "motor3"])
+def test_sigma_matches_paper_eq33(i, q10):
+    """Case 1 with the paper's own models (3) and filters gives its sigma-bar (33)."""
+    b, a = q10
+    n = 625 + 2 * 100  # learning part 1.6-4.1 s at 250 Hz plus two weighting vectors
+    f = QLFilter(gamma=0.9, delta=5, b=b, a=a, weights=lead_weighting(n, s=0, e=0, r=100, alpha=0.95))
+    Q, L = f.matrices()
+    c = convergence(iteration_matrix(Q, L, Tuy=toeplitz_matrix(motor(*MOTORS[i]), n), Fu=0.0, Fy=1.0))
+    assert c.max_singular_value == pytest.approx(PAPER_SIGMA[i], abs=0.006)
+    assert c.spectral_radius < c.max_singular_value and c.stable and c.monotone
+
+
+def resonant_plant():
+    """Motor model 1 times an 11.5 Hz, zeta = 0.05 structural mode: learning across a resonance."""
+    wr, z = 2 * np.pi * 11.5, 0.05
+    mode = control.c2d(control.tf([wr ** 2], [1, 2 * z * wr, wr ** 2]), 1 / FS, "zoh")
+    return motor(*MOTORS[0]) * mode
+
+
+@pytest.mark.parametrize("case", ["motor", "resonant"])
+def test_sigma_approaches_frequency_bound_for_long_signals(case, q10):
+    if case == "motor":
+        G, (b, a), gamma = motor(*MOTORS[0]), q10, 0.9
+    else:
+        G, (b, a), gamma = resonant_plant(), butterworth_ba(FS, 6.0, 4), 0.5
+    n = 1000
+    f = QLFilter(gamma=gamma, delta=5, b=b, a=a, weights=np.ones(n))
+    Q, L = f.matrices()
+    sigma = max_singular_value(iteration_matrix(Q, L, Tuy=toeplitz_matrix(G, n), Fu=0.0, Fy=1.0))
+    bound = frequency_convergence(G, gamma=gamma, delta=5, b=b, a=a, fs=FS, n_points=8192).sup
+    assert sigma == pytest.approx(bound, rel=0.02)
+
+
+def test_frequency_curve_pieces(q10):
+    b, a = q10
+    fc = frequency_convergence(motor(*MOTORS[0]), gamma=0.9, delta=5, b=b, a=a, fs=FS, n_points=1001)
+    assert fc.freq_hz[0] == 0.0 and fc.freq_hz[-1] == pytest.approx(FS / 2)
+    # |Qbar|^2 of a Butterworth is 1/2 at its cutoff (the forward-backward -6 dB point)
+    assert np.interp(10.0, fc.freq_hz, fc.q_magnitude) == pytest.approx(0.5, abs=0.01)
+    np.testing.assert_allclose(fc.qbar_inverse ** -2, fc.q_magnitude, rtol=1e-9)
+    # at DC the learning leaves 1 - 0.9 * dc gain of the motor model
+    assert fc.one_minus_lg[0] == pytest.approx(1 - 0.9 * 0.03527 / (1 - 0.9647), rel=1e-6)
+
+
+def test_ilc_iterations_contract_at_most_by_sigma(q10):
+    """Run the update of eq. (8) on the lifted motor model: distance to the fixed point shrinks by <= sigma."""
+    b, a = q10
+    n = 600
+    T = toeplitz_matrix(motor(*MOTORS[2]), n)
+    f = QLFilter(gamma=0.9, delta=5, b=b, a=a, weights=lead_weighting(n, s=50, e=50, r=100, alpha=0.95))
+    Q, L = f.matrices()
+    M = iteration_matrix(Q, L, Tuy=T, Fu=0.0, Fy=1.0)
+    sigma = max_singular_value(M)
+    t = np.arange(n) / FS
+    r = 1e-3 * np.sin(2 * np.pi * 1.5 * t) ** 2  # motor reference, tool-side m
+    u = np.zeros(n)
+    u_inf = np.linalg.solve(np.eye(n) - M, Q @ L @ (r - T @ r))
+    dist = []
+    for _ in range(8):
+        y = T @ (r + u)  # the ILC signal is added to the reference (Tuy = Try)
+        u = f.update(u, r - y)
+        dist.append(np.linalg.norm(u - u_inf))
+    ratios = np.array(dist[1:]) / np.array(dist[:-1])
+    assert np.all(ratios <= sigma + 1e-9)
+    assert ratios[-1] > 0.5 * sigma  # and it is not trivially faster
