@@ -104,6 +104,9 @@ _MD = """<?xml version="1.0" encoding="UTF-8"?>
       <Real start="1"/></ScalarVariable>
     <ScalarVariable name="fault_time" valueReference="3" causality="parameter" variability="fixed"
       initial="exact"><Real start="0.05" unit="s"/></ScalarVariable>
+    <ScalarVariable name="fault_trial" valueReference="4" causality="parameter" variability="fixed"
+      initial="exact" description="trial (0-based; counted by doSteps from t = 0) in which the fault strikes">
+      <Real start="0"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs><Unknown index="2" dependencies=""/></Outputs>

@@ -3,8 +3,10 @@
  *
  * Model: an integrator y' = k*u (y in m, u in m/s, k dimensionless), explicit
  * Euler per doStep. Built by tests/vendor_fmus.py with one of
- *   -DFAULT_CRASH        segfault in fmi2DoStep once t >= fault_time
- *   -DFAULT_HANG         spin forever in fmi2DoStep once t >= fault_time
+ *   -DFAULT_CRASH        segfault in fmi2DoStep once t >= fault_time in the
+ *                        trial numbered fault_trial (0-based; a trial is counted
+ *                        when a doStep starts at t = 0)
+ *   -DFAULT_HANG         spin forever in fmi2DoStep, same condition
  *   -DFAULT_INSTANTIATE  fmi2Instantiate logs an error and returns NULL
  *   -DONCE_PER_PROCESS   a second live instance in one process is refused
  *                        (static state, canBeInstantiatedOnlyOncePerProcess)
@@ -20,7 +22,8 @@
 typedef struct {
     fmi2CallbackFunctions cb;
     char name[64];
-    double u, y, k, fault_time, t;
+    double u, y, k, fault_time, fault_trial, t;
+    int trials; /* doSteps from t = 0 since instantiation: trials started */
 } inst_t;
 
 #ifdef ONCE_PER_PROCESS
@@ -89,7 +92,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) { (void)c; return fmi2OK;
 fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component c) {
     inst_t *i = (inst_t *)c;
-    i->u = i->y = i->t = 0.0; i->k = 1.0; i->fault_time = 0.05;
+    i->u = i->y = i->t = 0.0; i->k = 1.0; i->fault_time = 0.05; i->fault_trial = 0.0;
     return fmi2OK;
 }
 
@@ -99,6 +102,7 @@ static double *var(inst_t *c, fmi2ValueReference vr) {
     case 1: return &c->y;
     case 2: return &c->k;
     case 3: return &c->fault_time;
+    case 4: return &c->fault_trial;
     default: return NULL;
     }
 }
@@ -114,8 +118,9 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noSet) {
     inst_t *i = (inst_t *)c;
     (void)noSet;
+    if (t == 0.0) i->trials++;
 #if defined(FAULT_CRASH) || defined(FAULT_HANG)
-    if (t >= i->fault_time - 1e-12) {
+    if (t >= i->fault_time - 1e-12 && i->trials > (int)i->fault_trial) {
         char msg[160];
 #ifdef FAULT_CRASH
         snprintf(msg, sizeof msg, "t=%g: table lookup out of range, dereferencing a bad pointer", t);

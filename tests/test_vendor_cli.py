@@ -1,0 +1,178 @@
+"""Vendor FMUs through the ``cosim`` CLI: a scenario where the cascade P/PI
+drives the vendor mass-damper in place of the built-in plant, one bad FMU
+per check (exit 2), and campaigns whose out-of-process unit segfaults or
+hangs (exit 1, finished trials kept)."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_vendor_cascade import KP, KV, TI, by_hand  # noqa: E402
+from vendor_fmus import faulty_fmus, rewrite_fmu, vendor_fmus  # noqa: E402,F401
+
+AXIS = """\
+name: vendor_axis
+duration_s: 1.5
+units:
+  ctrl:
+    builtin: CascadePPI
+    rate: 250
+    parameters: {{Kp: {kp}, Kv: {kv}, Ti: {ti}}}
+  plant:                       # vendor FMU in place of the built-in plant
+    fmu: {fmu}
+    kind: model_exchange
+    rate: 1000
+    parameters: {{m: 1.0, c: 100.0, d: 10.0, s0: 1.5}}
+    port_map:
+      m: mass.m
+      c: spring.c
+      d: damper.d
+      s0: fixed.s0
+      torque: {{variable: {force}, scale: 0.05, scale_unit: m}}
+      q: {{variable: y, unit: {q_unit}, scale: 20.0, scale_unit: rad/m}}
+      qd: {{variable: damper.v_rel, scale: -20.0, scale_unit: rad/m}}
+sources:
+  ref:
+    file: ref.csv
+    time_column: t
+    rate: 250
+    ports: {{q_ref: q_ref, qd_ff: qd_ff}}
+connections:
+  - ref.q_ref -> ctrl.q_ref
+  - ref.qd_ff -> ctrl.qd_ff
+  - plant.q -> ctrl.q
+  - plant.qd -> ctrl.qd
+  - ctrl.torque -> plant.torque
+record:
+  fast: {{rate: 1000, signals: [plant.q, ctrl.torque]}}
+"""
+
+FAULTY = """\
+name: faulty_campaign
+duration_s: 0.2
+units:
+  valve:
+    fmu: {fmu}
+    rate: 1000
+    isolate: true
+    timeout_s: 1
+    parameters: {{fault_time: 0.1, fault_trial: 1}}
+sources:
+  cmd: {{file: u.csv, time_column: t, rate: 1000, ports: {{u: u}}}}
+connections:
+  - cmd.u -> valve.u
+record:
+  fast: {{rate: 1000, signals: [valve.y]}}
+campaign:
+  max_trials: 3
+  stop: max-trials
+"""
+
+
+def cosim(*args, cwd):
+    proc = subprocess.run([sys.executable, "-c", "import sys; from orchestrator.cli import main; sys.exit(main())",
+                           *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=600)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def axis_scenario(tmp_path, fmu, force="f", q_unit="m"):
+    t = np.arange(0, 1.5, 1 / 250)
+    q = np.where(t < 1, 0.4 * (1 - np.cos(2 * np.pi * t)), 0.0)
+    qd = np.where(t < 1, 0.4 * 2 * np.pi * np.sin(2 * np.pi * t), 0.0)
+    np.savetxt(tmp_path / "ref.csv", np.c_[t, q, qd], delimiter=",", header="t,q_ref,qd_ff", comments="")
+    path = tmp_path / "axis.yaml"
+    path.write_text(AXIS.format(kp=KP, kv=KV, ti=TI, fmu=fmu, force=force, q_unit=q_unit))
+    return path
+
+
+def test_cascade_drives_vendor_plant_through_cosim_run(vendor_fmus, tmp_path):
+    scen = axis_scenario(tmp_path, vendor_fmus["Mass_Damper"])
+    rc, out, err = cosim("run", scen, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    assert rc == 0, err
+    with h5py.File(tmp_path / "run" / "trials" / "trial_000.h5") as f:
+        q = f["signals/plant.q"][:]
+    # the same loop by hand (test_vendor_cascade.by_hand); CVode at the unit's default
+    # rtol 1e-8 leaves ~4e-6 rad; a wrong transmission or ordering is off by > 1e-3 rad
+    assert np.max(np.abs(q - by_hand(len(q)))) < 2e-5
+    assert q.max() == pytest.approx(0.8, abs=0.1)
+
+
+def _check_fails(tmp_path, scen, *expect):
+    rc, out, err = cosim("check", scen, cwd=tmp_path)
+    assert rc == 2, out + err
+    for e in expect:
+        assert e in err, err
+
+
+def test_cosim_check_missing_variable(vendor_fmus, tmp_path):
+    _check_fails(tmp_path, axis_scenario(tmp_path, vendor_fmus["Mass_Damper"], force="F"),
+                 "port_map.torque: input port 'torque' is mapped to FMU variable 'F', which the FMU "
+                 "does not have (the FMU offers: f)")
+
+
+def test_cosim_check_wrong_causality(vendor_fmus, tmp_path):
+    # a parameter of the FMU mapped onto the output port that the controller reads
+    scen = axis_scenario(tmp_path, vendor_fmus["Mass_Damper"])
+    scen.write_text(scen.read_text().replace("q: {variable: y,", "q: {variable: mass.L,"))
+    _check_fails(tmp_path, scen, "output port 'q' maps onto 'mass.L', whose causality is 'parameter'; "
+                 "an output port needs causality 'output' or 'local'")
+
+
+def test_cosim_check_incompatible_unit(vendor_fmus, tmp_path):
+    _check_fails(tmp_path, axis_scenario(tmp_path, vendor_fmus["Mass_Damper"], q_unit="deg"),
+                 "unit mismatch: 'plant.q'", "'ctrl.q' in rad")
+
+
+def test_cosim_check_missing_binary(vendor_fmus, tmp_path):
+    bad = rewrite_fmu(vendor_fmus["Mass_Damper"], tmp_path / "nobin.fmu", drop_prefix="binaries/linux64/")
+    _check_fails(tmp_path, axis_scenario(tmp_path, bad),
+                 "units.plant.fmu: no binary for this platform (linux64)")
+
+
+def test_cosim_check_corrupt_archive(vendor_fmus, tmp_path):
+    bad = tmp_path / "corrupt.fmu"
+    bad.write_bytes(vendor_fmus["Mass_Damper"].read_bytes()[:100000])
+    _check_fails(tmp_path, axis_scenario(tmp_path, bad), "corrupt FMU archive")
+    rc, out, err = cosim("inspect", bad, cwd=tmp_path)
+    assert rc == 2 and "corrupt FMU archive" in err
+
+
+def test_cosim_check_instantiate_fails(faulty_fmus, tmp_path):
+    scen = tmp_path / "nolicense.yaml"
+    scen.write_text(f"name: nolicense\nduration_s: 0.1\nunits:\n  valve:\n    fmu: {faulty_fmus['NoLicense']}\n"
+                    "    rate: 1000\n    inputs: {u: 1.0}\n")
+    _check_fails(tmp_path, scen, "units.valve.fmu: the FMU does not run: instantiate failed",
+                 "license check failed: no license server reachable")
+
+
+def test_cosim_inspect_shows_port_map_material(vendor_fmus, tmp_path):
+    rc, out, err = cosim("inspect", vendor_fmus["Mass_Damper"], cwd=tmp_path)
+    assert rc == 0, err
+    assert "f                                      10 input" in out
+    assert "damper.v_rel  (derivative der(damper.v_rel))" in out
+    assert "one instance per process only   no" in out and "max output derivative order     1" in out
+
+
+@pytest.mark.parametrize("variant, status", [("Crashing", "worker killed by SIGSEGV) returned crashed"),
+                                             ("Hanging", "no answer within 1 s) returned timeout")],
+                         ids=["segfault", "hang"])
+def test_campaign_survives_a_crashing_or_hanging_unit(faulty_fmus, tmp_path, variant, status):
+    (tmp_path / "u.csv").write_text("t,u\n0,1.0\n1,1.0\n")
+    scen = tmp_path / "faulty.yaml"
+    scen.write_text(FAULTY.format(fmu=faulty_fmus[variant]))
+    run = tmp_path / "run"
+    rc, out, err = cosim("run", scen, "--out", run, "--quiet", cwd=tmp_path)
+    assert rc == 1, out + err
+    assert f"unit 'valve' failed at t=0.1 s: doStep + exchange ({status}" in err
+    assert "t=0.1:" in err                                   # the FMU's last log line
+    summary = json.loads((run / "summary.json").read_text())
+    assert [t["status"] for t in summary["trials"]] == ["ok", "failed"]
+    assert summary["stopped_because"] == "failed"
+    with h5py.File(run / "trials" / "trial_000.h5") as f:    # the finished trial is intact
+        y = f["signals/valve.y"][:]
+    assert y[-1] == pytest.approx(0.199, rel=1e-9)          # y' = u = 1 for 0.199 s

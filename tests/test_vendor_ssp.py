@@ -1,0 +1,82 @@
+"""SSP export/import: the cascade + vendor-plant system written as an .ssp,
+validated against the SSP 1.0 schema, re-imported into a scenario skeleton
+and run again: the same torques as the original scenario."""
+import sys
+import zipfile
+from fractions import Fraction
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import yaml
+
+from orchestrator.vendor.port_map import parse_port_map
+from orchestrator.vendor.ssp import (SspConnection, SspError, SspUnit, SystemDescription, export_ssp,
+                                     import_ssd, read_ssp, validate_ssd)
+
+sys.path.insert(0, str(Path(__file__).parent))
+from test_vendor_cli import axis_scenario, cosim  # noqa: E402
+from vendor_fmus import vendor_fmus  # noqa: E402,F401
+from test_vendor_cascade import KP, KV, PORT_MAP, TI  # noqa: E402
+
+
+def axis_system(vendor_fmus):
+    from fmus.build import builtin_fmu
+    pm = dict(PORT_MAP, m="mass.m", c="spring.c", d="damper.d", s0="fixed.s0")
+    return SystemDescription(
+        "vendor_axis",
+        [SspUnit("ctrl", builtin_fmu("CascadePPI"), Fraction(250), {"Kp": KP, "Kv": KV, "Ti": TI}),
+         SspUnit("plant", vendor_fmus["Mass_Damper"], Fraction(1000),
+                 {"m": 1.0, "c": 100.0, "d": 10.0, "s0": 1.5}, parse_port_map(pm, "pm"), kind="ME")],
+        [SspConnection("plant.q", "ctrl.q"), SspConnection("plant.qd", "ctrl.qd"),
+         SspConnection("ctrl.torque", "plant.torque")], 0.0, 1.5)
+
+
+def test_exported_ssd_validates_and_reads_back(vendor_fmus, tmp_path):
+    ssp = export_ssp(axis_system(vendor_fmus), tmp_path / "axis.ssp")
+    with zipfile.ZipFile(ssp) as zf:
+        names = set(zf.namelist())
+        validate_ssd(zf.read("SystemStructure.ssd"))
+    assert names == {"SystemStructure.ssd", "resources/ctrl.fmu", "resources/plant.fmu"}
+    from fmpy.ssp.ssd import read_ssd              # another reader, validating too
+    ssd = read_ssd(str(ssp))
+    assert sorted(c.name for c in ssd.system.elements) == ["ctrl", "plant"]
+    back = read_ssp(ssp, tmp_path / "x")
+    gains = {(c.src, c.dst): (c.gain, c.offset) for c in back.connections}
+    # port maps folded into SI connection gains: q = 20 rad/m * y, qd = -20 * v_rel, f = torque / 0.05 m
+    assert gains[("plant.y", "ctrl.q")] == pytest.approx((20.0, 0.0))
+    assert gains[("plant.damper_v_rel", "ctrl.qd")] == pytest.approx((-20.0, 0.0))
+    assert gains[("ctrl.torque", "plant.f")] == pytest.approx((20.0, 0.0))
+    plant = next(u for u in back.units if u.name == "plant")
+    assert plant.kind == "ME" and plant.rate == 1000
+    assert plant.parameters == {"mass.m": 1.0, "spring.c": 100.0, "damper.d": 10.0, "fixed.s0": 1.5}
+
+
+def test_reimported_ssp_runs_to_the_same_results(vendor_fmus, tmp_path):
+    orig = axis_scenario(tmp_path, vendor_fmus["Mass_Damper"])
+    ssp = export_ssp(axis_system(vendor_fmus), tmp_path / "axis.ssp")
+    doc = yaml.safe_load(import_ssd(ssp, tmp_path / "unpacked"))
+    doc["name"] = "reimported"
+    doc["sources"] = {"ref": {"file": "ref.csv", "time_column": "t", "rate": 250,
+                              "ports": {"q_ref": "q_ref", "qd_ff": "qd_ff"}}}
+    doc["connections"] += ["ref.q_ref -> ctrl.q_ref", "ref.qd_ff -> ctrl.qd_ff"]
+    doc["record"] = {"fast": {"rate": 1000, "signals": ["ctrl.torque"]}}
+    (tmp_path / "reimported.yaml").write_text(yaml.safe_dump(doc))
+    out = {}
+    for name, scen in (("orig", orig), ("reimported", tmp_path / "reimported.yaml")):
+        rc, so, se = cosim("run", scen, "--out", tmp_path / name, "--quiet", cwd=tmp_path)
+        assert rc == 0, se
+        with h5py.File(tmp_path / name / "trials" / "trial_000.h5") as f:
+            out[name] = f["signals/ctrl.torque"][:]
+    assert np.ptp(out["orig"]) > 0.1
+    # gains are folded differently (torque/0.05 vs 20*torque): equal to rounding
+    np.testing.assert_allclose(out["reimported"], out["orig"], rtol=1e-9, atol=1e-12)
+
+
+def test_bad_ssd_is_reported(tmp_path):
+    bad = tmp_path / "SystemStructure.ssd"
+    bad.write_text('<?xml version="1.0"?><ssd:SystemStructureDescription '
+                   'xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" version="1.0"/>')
+    with pytest.raises(SspError, match="does not validate against the SSP 1.0 schema"):
+        read_ssp(bad)
