@@ -12,7 +12,11 @@ counters and run one short trial. Two modes:
 
 * ``reuse``: one :class:`~orchestrator.engine.Engine` for all trials;
 * ``rebuild``: a new Program and Engine every trial (what an orchestrator
-  that rebuilds per trial would do), to catch leaks in engine construction.
+  that rebuilds per trial would do), to catch leaks in engine construction;
+* ``orchestrator``: the orchestrator's own ``run_trial`` on a System built
+  from the bench scenario (unit reset, new command table through
+  ``System.set_table``, chunked engine runs, signal collection into a
+  TrialResult that is dropped).
 
 Resident set size (RSS) is printed at intervals; the growth from the first
 reading after warm-up (100 cycles) to the end is the number to look at.
@@ -52,8 +56,34 @@ def cycles(mode: str, slaves: hc.Slaves, n: int, seconds: float, n_cycles: int,
         if i % every == 0:
             gc.collect()
             readings.append((i, hc.rss_mib()))
-            print(f"  {mode:8s} cycle {i:6d}  RSS {readings[-1][1]:8.2f} MiB  "
+            print(f"  {mode:12s} cycle {i:6d}  RSS {readings[-1][1]:8.2f} MiB  "
                   f"({time.perf_counter() - t0:6.1f} s)", flush=True)
+    return readings
+
+
+def orchestrator_cycles(tmp: str, n: int, seconds: float, fmi: int, n_cycles: int,
+                        every: int) -> list[tuple[int, float]]:
+    from bench_stepping import OrchestratorTrial
+
+    from orchestrator.trial import run_trial
+    d = Path(tempfile.mkdtemp(prefix="orch_", dir=tmp))
+    base_table = hc.command_table(n, seconds)
+    orch = OrchestratorTrial(d, base_table, seconds, fmi)
+    readings = []
+    t0 = time.perf_counter()
+    try:
+        for i in range(n_cycles + 1):
+            res = run_trial(orch.system, i, {"command": base_table + 1e-4 * (i % 7)})
+            assert res.status == "ok", res.error
+            assert res.signals["joint.theta"].shape[0] == int(round(seconds * 1000))
+            del res
+            if i % every == 0:
+                gc.collect()
+                readings.append((i, hc.rss_mib()))
+                print(f"  {'orchestrator':12s} cycle {i:6d}  RSS {readings[-1][1]:8.2f} MiB  "
+                      f"({time.perf_counter() - t0:6.1f} s)", flush=True)
+    finally:
+        orch.close()
     return readings
 
 
@@ -79,9 +109,13 @@ def main(argv=None):
             warm = next((m for i, m in r if i >= 100), r[0][1])
             summary.append((mode, warm, r[-1][1]))
         slaves.close()
+        r = orchestrator_cycles(tmp, args.joints, args.seconds, args.fmi, args.cycles,
+                                args.every)
+        warm = next((m for i, m in r if i >= 100), r[0][1])
+        summary.append(("orchestrator", warm, r[-1][1]))
     print()
     for mode, warm, end in summary:
-        print(f"{mode:8s}: RSS after warm-up {warm:.2f} MiB, after {args.cycles} cycles "
+        print(f"{mode:12s}: RSS after warm-up {warm:.2f} MiB, after {args.cycles} cycles "
               f"{end:.2f} MiB, growth {end - warm:+.2f} MiB "
               f"({(end - warm) * 2**20 / args.cycles:+.0f} B per cycle)")
 

@@ -61,15 +61,16 @@ def binding_from_slave(slave) -> FmuBinding:
     if not inst:
         raise ValueError(f"{type(slave).__name__} is not instantiated (component is NULL); "
                          f"call instantiate() first")
-    if hasattr(dll, "fmi3DoStep"):
+    # the slave class says the version (a binary may export both APIs)
+    version = 3 if hasattr(slave, "fmi3DoStep") else 2 if hasattr(slave, "fmi2DoStep") else None
+    if version == 3 and hasattr(dll, "fmi3DoStep"):
         return FmuBinding(3, int(inst), _address(dll.fmi3SetFloat64),
                           _address(dll.fmi3GetFloat64), _address(dll.fmi3DoStep))
-    if hasattr(dll, "fmi2DoStep"):
+    if version == 2 and hasattr(dll, "fmi2DoStep"):
         return FmuBinding(2, int(inst), _address(dll.fmi2SetReal), _address(dll.fmi2GetReal),
                           _address(dll.fmi2DoStep))
-    raise ValueError(f"{type(slave).__name__}: library exports neither fmi2DoStep nor "
-                     f"fmi3DoStep (not a co-simulation FMU?)")
-
+    raise ValueError(f"{type(slave).__name__}: not an FMI 2/3 co-simulation slave whose "
+                     f"library exports fmi{version or '2/3'}DoStep")
 
 
 # -- the compiled library ---------------------------------------------------------
@@ -96,13 +97,20 @@ def library_path() -> Path:
     cc = os.environ.get("CC", "gcc")
     src = _SOURCE.read_bytes()
     key = hashlib.sha256(src + " ".join([cc, *_CFLAGS, sys.platform]).encode()).hexdigest()[:16]
-    out = cache_dir() / "engine" / f"_engine-{key}.so"
+    name = f"_engine-{key}.so"
+    out = cache_dir() / "engine" / name
     if out.exists():
         return out
     if shutil.which(cc) is None:
         raise RuntimeError(f"the stepping engine needs a C compiler: '{cc}' not found on PATH "
                            f"(install gcc, or set CC)")
-    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+    except OSError:   # read-only home: fall back to a per-user temp dir
+        out = Path(tempfile.gettempdir()) / f"ilc-cosim-{os.getuid()}" / "engine" / name
+        if out.exists():
+            return out
+        out.parent.mkdir(parents=True, exist_ok=True)
     # compile to a private name then rename: parallel processes never see a half file
     fd, tmp = tempfile.mkstemp(prefix=".build-", suffix=".so", dir=out.parent)
     os.close(fd)
@@ -203,8 +211,15 @@ class Engine:
     :mod:`orchestrator.engine_reference` (the oracle this engine is tested to
     match bit for bit). FMU units are called from C through their FMI
     function addresses; Python units are called back from the C loop through
-    one ctypes callback per ``exchange``/``do_step`` (roughly a microsecond
-    each, see ``bench/README.md``).
+    one ctypes callback per ``exchange``/``do_step``: measured 0.4-0.8 us per
+    call (a plain Python method call: 0.1 us), against 3.5-5 us per tick for
+    the alternative of returning to Python at every tick of a Python unit
+    (``bench/README.md``). A 1 kHz pymunk unit thus adds ~1.5 ms of engine
+    overhead per simulated second, negligible beside pymunk itself.
+
+    Units are packed once, at construction: build a new Engine when a unit's
+    binding changes (an FMU re-instantiated). Player tables and recorder
+    buffers may be replaced between runs.
 
     Set ``ILC_COSIM_ENGINE=reference`` to run the pure-Python executor
     instead (for debugging; orders of magnitude slower).
