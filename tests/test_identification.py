@@ -1,5 +1,6 @@
 """Identification of seed 000's joint model (eq. 2), its inversion, and the
 ARX/OE fits of seed 001 (section 4)."""
+import control
 import numpy as np
 import pytest
 from scipy import signal
@@ -105,15 +106,73 @@ def test_forward_difference_leads_by_half_a_sample_central_does_not():
     assert np.max(np.abs(fwd.acc[mid] + gain * w ** 2 * np.sin(w * (t[mid] + 1.0 / FS)))) < 5e-3 * w ** 2
 
 
-def test_model_inversion_start_tracks_better_than_playing_the_reference():
+def test_model_inversion_start_tracks_better_than_playing_the_reference(white_fit):
     # "choreographed" motion: the joint's response to a smooth manual command
     manual = _smooth_motion(int(30 * FS), seed=7)
     measured = true_joint(manual, **TRUE) + NOISE * np.random.default_rng(8).standard_normal(manual.size)
     ch = choreographed_reference(measured, FS, cutoff_hz=2.0, order=2, difference="central")
-    fit_u = white_noise(int(60 * FS), FS, amplitude=0.1, offset=0.0, bandwidth_hz=10.0, seed=9)
-    model = fit_sopdt(fit_u, measure(fit_u, 10), FS, settle_s=0.0, **FIT_OPTS)
-    cmd = invert_sopdt(model, ch.pos, ch.vel, ch.acc, FS, extra_advance_s=0.5 / FS)
+    cmd = invert_sopdt(white_fit, ch.pos, ch.vel, ch.acc, FS, extra_advance_s=0.5 / FS)
     mid = slice(120, -120)
     err_inv = np.sqrt(np.mean((true_joint(cmd, **TRUE) - ch.pos)[mid] ** 2))
     err_naive = np.sqrt(np.mean((true_joint(ch.pos, **TRUE) - ch.pos)[mid] ** 2))
     assert err_inv < 0.15 * err_naive
+
+
+# ---- seed 001, section 4: ARX motor models and OE structure models ---------------------------
+from controllers.identification import arx, oe, prbs, select_delay  # noqa: E402
+
+TS = 0.004  # IRC5 sample time, s
+
+
+def _motor_steps(seed):
+    """Motor 1 of eq. (3) (pole 0.965, nk = 5), steps of 1, 1.5, 2 mm, encoder-grade noise."""
+    rng = np.random.default_rng(seed)
+    ys, us = [], []
+    for amp in (1e-3, 1.5e-3, 2e-3):
+        u = step(500, 1 / TS, t_step=0.2, amplitude=amp, offset=0.0)
+        y = signal.lfilter([0, 0, 0, 0, 0, 0.035], [1, -0.965], u)
+        ys.append(y + 1e-6 * rng.standard_normal(u.size))
+        us.append(u)
+    return ys, us
+
+
+def test_arx_recovers_first_order_plus_delay_from_steps():
+    ys, us = _motor_steps(0)
+    m = arx(ys, us, na=1, nb=1, nk=5, dt=TS)
+    assert m.pole == pytest.approx(0.965, abs=0.002)
+    assert m.b[0] == pytest.approx(0.035, rel=0.05)
+    assert m.static_gain == pytest.approx(1.0, rel=0.01)
+    assert m.tf.dt == TS
+    # the transfer function object reproduces the fit's own simulation
+    _, y_tf = control.forced_response(m.tf, U=us[0])
+    np.testing.assert_allclose(y_tf, m.simulate(us[0]), atol=1e-12)
+
+
+def test_delay_selection_finds_five_samples():
+    ys, us = _motor_steps(1)
+    assert select_delay(ys, us, na=1, nb=1, nk_candidates=range(1, 10), dt=TS).nk == 5
+
+
+def test_oe_from_prbs_recovers_a_resonance():
+    """Tool-side model like (5): a 11.5 Hz lightly damped mode behind the 5-sample delay."""
+    wr, z = 2 * np.pi * 11.5, 0.08
+    mode = control.c2d(control.tf([wr ** 2], [1, 2 * z * wr, wr ** 2]), TS, "zoh")
+    true = control.tf([0.06], [1, -0.94], dt=TS) * mode * control.tf([1], [1, 0, 0, 0, 0], dt=TS)
+    u = prbs(5000, amplitude=1e-3, offset=0.0, samples_per_bit=3, seed=5)
+    _, y = control.forced_response(true, U=u)
+    y = y + 2e-6 * np.random.default_rng(6).standard_normal(y.size)  # length-gauge-grade noise
+    m = oe(y, u, nb=3, nf=3, nk=5, dt=TS)
+    f = np.array([2.0, 8.0, 11.5, 15.0])
+    g_true = np.abs(true(np.exp(2j * np.pi * f * TS)))
+    g_fit = np.abs(m.tf(np.exp(2j * np.pi * f * TS)))
+    np.testing.assert_allclose(g_fit, g_true, rtol=0.03)
+    peak = np.angle(m.poles[np.argmax(np.abs(np.imag(m.poles)))]) / (2 * np.pi * TS)
+    assert abs(peak) == pytest.approx(11.5 * np.sqrt(1 - z ** 2), rel=0.02)
+
+
+def test_prbs_levels_and_hold():
+    x = prbs(3000, amplitude=1e-3, offset=0.5e-3, samples_per_bit=4, seed=1)
+    assert set(np.round(x, 9)) == {1.5e-3, -0.5e-3}
+    runs = np.diff(np.flatnonzero(np.diff(x) != 0))
+    assert np.all(runs % 4 == 0)
+    assert abs(np.mean(x) - 0.5e-3) < 0.05e-3  # maximum-length sequences are balanced
