@@ -3,7 +3,6 @@ drives the vendor mass-damper in place of the built-in plant, one bad FMU
 per check (exit 2), and campaigns whose out-of-process unit segfaults or
 hangs (exit 1, finished trials kept)."""
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -12,45 +11,8 @@ import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_vendor_cascade import KP, KV, TI, by_hand  # noqa: E402
-from vendor_fmus import faulty_fmus, rewrite_fmu, vendor_fmus  # noqa: E402,F401
-
-AXIS = """\
-name: vendor_axis
-duration_s: 1.5
-units:
-  ctrl:
-    builtin: CascadePPI
-    rate: 250
-    parameters: {{Kp: {kp}, Kv: {kv}, Ti: {ti}}}
-  plant:                       # vendor FMU in place of the built-in plant
-    fmu: {fmu}
-    kind: model_exchange
-    rate: 1000
-    parameters: {{m: 1.0, c: 100.0, d: 10.0, s0: 1.5}}
-    port_map:
-      m: mass.m
-      c: spring.c
-      d: damper.d
-      s0: fixed.s0
-      torque: {{variable: {force}, scale: 0.05, scale_unit: m}}
-      q: {{variable: y, unit: {q_unit}, scale: 20.0, scale_unit: rad/m}}
-      qd: {{variable: damper.v_rel, scale: -20.0, scale_unit: rad/m}}
-sources:
-  ref:
-    file: ref.csv
-    time_column: t
-    rate: 250
-    ports: {{q_ref: q_ref, qd_ff: qd_ff}}
-connections:
-  - ref.q_ref -> ctrl.q_ref
-  - ref.qd_ff -> ctrl.qd_ff
-  - plant.q -> ctrl.q
-  - plant.qd -> ctrl.qd
-  - ctrl.torque -> plant.torque
-record:
-  fast: {{rate: 1000, signals: [plant.q, ctrl.torque]}}
-"""
+from test_vendor_cascade import by_hand  # noqa: E402
+from vendor_fmus import axis_run, axis_scenario, cosim, faulty_fmus, rewrite_fmu, vendor_fmus  # noqa: E402,F401
 
 FAULTY = """\
 name: faulty_campaign
@@ -74,27 +36,8 @@ campaign:
 """
 
 
-def cosim(*args, cwd):
-    proc = subprocess.run([sys.executable, "-c", "import sys; from orchestrator.cli import main; sys.exit(main())",
-                           *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=600)
-    return proc.returncode, proc.stdout, proc.stderr
-
-
-def axis_scenario(tmp_path, fmu, force="f", q_unit="m"):
-    t = np.arange(0, 1.5, 1 / 250)
-    q = np.where(t < 1, 0.4 * (1 - np.cos(2 * np.pi * t)), 0.0)
-    qd = np.where(t < 1, 0.4 * 2 * np.pi * np.sin(2 * np.pi * t), 0.0)
-    np.savetxt(tmp_path / "ref.csv", np.c_[t, q, qd], delimiter=",", header="t,q_ref,qd_ff", comments="")
-    path = tmp_path / "axis.yaml"
-    path.write_text(AXIS.format(kp=KP, kv=KV, ti=TI, fmu=fmu, force=force, q_unit=q_unit))
-    return path
-
-
-def test_cascade_drives_vendor_plant_through_cosim_run(vendor_fmus, tmp_path):
-    scen = axis_scenario(tmp_path, vendor_fmus["Mass_Damper"])
-    rc, out, err = cosim("run", scen, "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
-    assert rc == 0, err
-    with h5py.File(tmp_path / "run" / "trials" / "trial_000.h5") as f:
+def test_cascade_drives_vendor_plant_through_cosim_run(axis_run):
+    with h5py.File(axis_run / "trials" / "trial_000.h5") as f:
         q = f["signals/plant.q"][:]
     # the same loop by hand (test_vendor_cascade.by_hand); CVode at the unit's default
     # rtol 1e-8 leaves ~4e-6 rad; a wrong transmission or ordering is off by > 1e-3 rad

@@ -16,8 +16,7 @@ from orchestrator.vendor.ssp import (SspConnection, SspError, SspUnit, SystemDes
                                      import_ssd, read_ssp, validate_ssd)
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_vendor_cli import axis_scenario, cosim  # noqa: E402
-from vendor_fmus import vendor_fmus  # noqa: E402,F401
+from vendor_fmus import axis_run, axis_scenario, cosim, vendor_fmus  # noqa: E402,F401
 from test_vendor_cascade import KP, KV, PORT_MAP, TI  # noqa: E402
 
 
@@ -53,8 +52,8 @@ def test_exported_ssd_validates_and_reads_back(vendor_fmus, tmp_path):
     assert plant.parameters == {"mass.m": 1.0, "spring.c": 100.0, "damper.d": 10.0, "fixed.s0": 1.5}
 
 
-def test_reimported_ssp_runs_to_the_same_results(vendor_fmus, tmp_path):
-    orig = axis_scenario(tmp_path, vendor_fmus["Mass_Damper"])
+def test_reimported_ssp_runs_to_the_same_results(vendor_fmus, axis_run, tmp_path):
+    axis_scenario(tmp_path, vendor_fmus["Mass_Damper"])          # writes ref.csv here
     ssp = export_ssp(axis_system(vendor_fmus), tmp_path / "axis.ssp")
     doc = yaml.safe_load(import_ssd(ssp, tmp_path / "unpacked"))
     doc["name"] = "reimported"
@@ -63,11 +62,11 @@ def test_reimported_ssp_runs_to_the_same_results(vendor_fmus, tmp_path):
     doc["connections"] += ["ref.q_ref -> ctrl.q_ref", "ref.qd_ff -> ctrl.qd_ff"]
     doc["record"] = {"fast": {"rate": 1000, "signals": ["ctrl.torque"]}}
     (tmp_path / "reimported.yaml").write_text(yaml.safe_dump(doc))
+    rc, so, se = cosim("run", tmp_path / "reimported.yaml", "--out", tmp_path / "run", "--quiet", cwd=tmp_path)
+    assert rc == 0, se
     out = {}
-    for name, scen in (("orig", orig), ("reimported", tmp_path / "reimported.yaml")):
-        rc, so, se = cosim("run", scen, "--out", tmp_path / name, "--quiet", cwd=tmp_path)
-        assert rc == 0, se
-        with h5py.File(tmp_path / name / "trials" / "trial_000.h5") as f:
+    for name, run in (("orig", axis_run), ("reimported", tmp_path / "run")):
+        with h5py.File(run / "trials" / "trial_000.h5") as f:
             out[name] = f["signals/ctrl.torque"][:]
     assert np.ptp(out["orig"]) > 0.1
     # gains are folded differently (torque/0.05 vs 20*torque): equal to rounding

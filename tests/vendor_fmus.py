@@ -32,6 +32,9 @@ GEMSEO_FMU = "gemseo-fmu==3.1.1"
 CACHE = Path(os.environ.get("ILC_COSIM_VENDOR_CACHE", Path.home() / ".cache" / "ilc-cosim" / "vendor"))
 FIXTURES = Path(__file__).parent / "vendor_fixtures"
 ON_CI = os.environ.get("CI", "").lower() == "true"
+# Session fixtures imported into several test modules get one FixtureDef per
+# module; this memo makes the expensive ones run once per session anyway.
+_ONCE: dict[str, object] = {}
 
 
 def _unavailable(reason: str):
@@ -147,8 +150,10 @@ def faulty_fmus(tmp_path_factory) -> dict[str, Path]:
     """variant -> FMU built from faulty.c (needs gcc)."""
     if shutil.which("gcc") is None:
         pytest.skip("gcc not found: cannot build the faulty test FMUs")
-    out = tmp_path_factory.mktemp("faulty_fmus")
-    return {v: build_faulty_fmu(v, out) for v in VARIANTS}
+    if "faulty" not in _ONCE:
+        out = tmp_path_factory.mktemp("faulty_fmus")
+        _ONCE["faulty"] = {v: build_faulty_fmu(v, out) for v in VARIANTS}
+    return _ONCE["faulty"]
 
 
 def rewrite_fmu(src: Path, dst: Path, drop_prefix: str = "", replace: dict[str, bytes] | None = None) -> Path:
@@ -161,6 +166,75 @@ def rewrite_fmu(src: Path, dst: Path, drop_prefix: str = "", replace: dict[str, 
             data = replace.get(item.filename, None)
             zout.writestr(item, data if data is not None else zin.read(item.filename))
     return dst
+
+
+# -- the cascade + vendor plant scenario, run once through the CLI ---------------------------
+# Gains of the CascadePPI defaults (controllers/cascade_ppi); the plant, port map
+# and reference are those of tests/test_vendor_cascade.py.
+AXIS = """\
+name: vendor_axis
+duration_s: 1.5
+units:
+  ctrl:
+    builtin: CascadePPI
+    rate: 250
+    parameters: {{Kp: 9.0, Kv: 0.3, Ti: 0.1}}
+  plant:                       # vendor FMU in place of the built-in plant
+    fmu: {fmu}
+    kind: model_exchange
+    rate: 1000
+    parameters: {{m: 1.0, c: 100.0, d: 10.0, s0: 1.5}}
+    port_map:
+      m: mass.m
+      c: spring.c
+      d: damper.d
+      s0: fixed.s0
+      torque: {{variable: {force}, scale: 0.05, scale_unit: m}}
+      q: {{variable: y, unit: {q_unit}, scale: 20.0, scale_unit: rad/m}}
+      qd: {{variable: damper.v_rel, scale: -20.0, scale_unit: rad/m}}
+sources:
+  ref:
+    file: ref.csv
+    time_column: t
+    rate: 250
+    ports: {{q_ref: q_ref, qd_ff: qd_ff}}
+connections:
+  - ref.q_ref -> ctrl.q_ref
+  - ref.qd_ff -> ctrl.qd_ff
+  - plant.q -> ctrl.q
+  - plant.qd -> ctrl.qd
+  - ctrl.torque -> plant.torque
+record:
+  fast: {{rate: 1000, signals: [plant.q, ctrl.torque]}}
+"""
+
+def cosim(*args, cwd):
+    proc = subprocess.run([sys.executable, "-c", "import sys; from orchestrator.cli import main; sys.exit(main())",
+                           *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=600)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def axis_scenario(tmp_path, fmu, force="f", q_unit="m"):
+    t = np.arange(0, 1.5, 1 / 250)
+    q = np.where(t < 1, 0.4 * (1 - np.cos(2 * np.pi * t)), 0.0)
+    qd = np.where(t < 1, 0.4 * 2 * np.pi * np.sin(2 * np.pi * t), 0.0)
+    np.savetxt(tmp_path / "ref.csv", np.c_[t, q, qd], delimiter=",", header="t,q_ref,qd_ff", comments="")
+    path = tmp_path / "axis.yaml"
+    path.write_text(AXIS.format(fmu=fmu, force=force, q_unit=q_unit))
+    return path
+
+
+
+@pytest.fixture(scope="session")
+def axis_run(vendor_fmus, tmp_path_factory) -> Path:
+    """Run directory of ``cosim run`` on the cascade + vendor plant scenario."""
+    if "axis_run" not in _ONCE:
+        d = tmp_path_factory.mktemp("axis")
+        scen = axis_scenario(d, vendor_fmus["Mass_Damper"])
+        rc, out, err = cosim("run", scen, "--out", d / "run", "--quiet", cwd=d)
+        assert rc == 0, err
+        _ONCE["axis_run"] = d / "run"
+    return _ONCE["axis_run"]
 
 
 # -- a hand-written master for tests that do not need the orchestrator ------------------------
