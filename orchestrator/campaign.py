@@ -72,9 +72,9 @@ class CampaignResult:
 
 
 def _stop_rule(camp):
+    if camp.stop == "max-trials" or not camp.blocks:
+        return None                # no learning block, no metric to stop on
     from controllers.ilc import StopRule
-    if camp.stop == "max-trials":
-        return None
     return StopRule(camp.max_trials, camp.tolerance if camp.stop == "converged" else None)
 
 

@@ -2,8 +2,8 @@
 
 Study modules (``orchestrator/studies/<study>.py``) register their own with
 the decorators below; every module in :mod:`orchestrator.studies` is imported
-by :func:`discover` the first time a scenario is loaded, and a scenario may
-name further modules under ``modules:``.
+by :func:`lookup` the first time a scenario names something not registered
+yet, and a scenario may name further modules under ``modules:``.
 
 Block interface
 ---------------
@@ -114,20 +114,39 @@ def import_module(name: str):
     return importlib.import_module(name)
 
 
-def discover() -> None:
-    """Import the built-in blocks and every module of orchestrator.studies once."""
+def discover(studies: bool = False) -> None:
+    """Import the built-in blocks; with ``studies``, every module of orchestrator.studies.
+
+    Study modules pull in scipy/control/pymunk (seconds to import), so they
+    are imported only when a name is not registered yet (:func:`lookup`).
+    """
     global _discovered
-    if _discovered:
+    importlib.import_module("orchestrator.blocks")
+    if not studies or _discovered:
         return
     _discovered = True
-    importlib.import_module("orchestrator.blocks")
     try:
-        studies = importlib.import_module("orchestrator.studies")
+        pkg = importlib.import_module("orchestrator.studies")
     except ImportError:
         return
-    for info in pkgutil.iter_modules(studies.__path__):
+    for info in pkgutil.iter_modules(pkg.__path__):
         name = f"orchestrator.studies.{info.name}"
         try:
             importlib.import_module(name)
         except Exception as e:  # noqa: BLE001 - one broken study must not hide the others
             IMPORT_ERRORS[name] = f"{type(e).__name__}: {e}"
+
+
+def lookup(table: dict, name: str):
+    """``table[name]``, importing the study modules first if it is not registered."""
+    discover()
+    if name not in table:
+        discover(studies=True)
+    return table.get(name)
+
+
+def import_errors_text() -> str:
+    if not IMPORT_ERRORS:
+        return ""
+    return " (study modules that failed to import: " + "; ".join(
+        f"{k}: {v}" for k, v in IMPORT_ERRORS.items()) + ")"

@@ -90,9 +90,8 @@ def write_report(run_dir) -> list[Path]:
     except FileNotFoundError:
         manifest = {}
     extra = []
-    registry.discover()
     for name in _figures_of(manifest):
-        fn = registry.FIGURES.get(name)
+        fn = registry.lookup(registry.FIGURES, name)
         if fn is not None:
             extra += list(fn(run_dir, summary, rd.plots_dir) or [])
     written += extra

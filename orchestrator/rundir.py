@@ -36,7 +36,8 @@ import numpy as np
 
 from .trial import TrialResult
 
-PACKAGES = ("numpy", "scipy", "fmpy", "h5py", "yaml", "control", "pymunk", "matplotlib")
+PACKAGES = ("numpy", "scipy", "fmpy", "h5py", "PyYAML", "control", "pymunk", "matplotlib",
+            "ilc-cosim")
 
 
 def _atomic_write_text(path: Path, text: str) -> None:
@@ -68,13 +69,13 @@ def _jsonable(o):
 
 
 def package_versions() -> dict[str, str]:
-    import importlib
+    """Installed versions (from the distribution metadata: nothing is imported)."""
+    from importlib.metadata import PackageNotFoundError, version
     out = {"python": platform.python_version()}
     for name in PACKAGES:
         try:
-            m = importlib.import_module(name)
-            out[name] = getattr(m, "__version__", "?")
-        except ImportError:
+            out[name] = version(name)
+        except PackageNotFoundError:
             out[name] = "missing"
     return out
 
@@ -131,37 +132,41 @@ class RunDir:
         """Write (or rewrite) one trial file atomically."""
         path = self.trial_path(result.index)
         tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-        with h5py.File(tmp, "w") as f:
-            f.attrs["index"] = result.index
-            f.attrs["status"] = result.status
-            f.attrs["t_end"] = result.t_end
-            f.attrs["error"] = "" if result.error is None else str(result.error)
-            f.attrs["metric"] = np.nan if metric is None else float(metric)
-            f.attrs["info"] = json.dumps(_jsonable(info or {}))
-            f.attrs["stop"] = stop or ""
-            tg = f.create_group("time")
-            for r, t in result.time.items():
-                d = tg.create_dataset(r, data=t)
-                d.attrs["unit"] = "s"
-            sg = f.create_group("signals")
-            for name, a in result.signals.items():
-                d = sg.create_dataset(name, data=a)
-                d.attrs["unit"] = result.units.get(name, "1")
-                d.attrs["recorder"] = result.recorder_of[name]
-                if name in result.members:
-                    d.attrs["members"] = json.dumps(result.members[name])
-            for name, a in (derived or {}).items():
-                d = sg.create_dataset(name, data=np.asarray(a))
-                d.attrs["derived"] = True
-            _write_tables(f, "tables", result.tables)
-            if next_tables is not None:
-                _write_tables(f, "next_tables", next_tables)
-            if block_state is not None:
-                bg = f.create_group("block_state")
-                for i, st in enumerate(block_state):
-                    g = bg.create_group(str(i))
-                    for k, v in (st or {}).items():
-                        g.create_dataset(k, data=np.asarray(v))
+        try:
+            with h5py.File(tmp, "w") as f:
+                f.attrs["index"] = result.index
+                f.attrs["status"] = result.status
+                f.attrs["t_end"] = result.t_end
+                f.attrs["error"] = "" if result.error is None else str(result.error)
+                f.attrs["metric"] = np.nan if metric is None else float(metric)
+                f.attrs["info"] = json.dumps(_jsonable(info or {}))
+                f.attrs["stop"] = stop or ""
+                tg = f.create_group("time")
+                for r, t in result.time.items():
+                    d = tg.create_dataset(r, data=t)
+                    d.attrs["unit"] = "s"
+                sg = f.create_group("signals")
+                for name, a in result.signals.items():
+                    d = sg.create_dataset(name, data=a)
+                    d.attrs["unit"] = result.units.get(name, "1")
+                    d.attrs["recorder"] = result.recorder_of[name]
+                    if name in result.members:
+                        d.attrs["members"] = json.dumps(result.members[name])
+                for name, a in (derived or {}).items():
+                    d = sg.create_dataset(name, data=np.asarray(a))
+                    d.attrs["derived"] = True
+                _write_tables(f, "tables", result.tables)
+                if next_tables is not None:
+                    _write_tables(f, "next_tables", next_tables)
+                if block_state is not None:
+                    bg = f.create_group("block_state")
+                    for i, st in enumerate(block_state):
+                        g = bg.create_group(str(i))
+                        for k, v in (st or {}).items():
+                            g.create_dataset(k, data=np.asarray(v))
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
         os.replace(tmp, path)
         return path
 

@@ -488,10 +488,13 @@ def _load_stage(scen: Scenario, root, node, i: int, path: Path, sha: str, probs:
     name = _get_plain(node, "name")
     kind = _get_plain(node, "kind")
     kp = f"stages[{i}]"
+    if kind not in ("campaign", "trial"):
+        registry.lookup(registry.STAGES, kind)
     kinds = ["campaign", "trial"] + sorted(registry.STAGES)
     if kind not in kinds:
         probs.add(get(node, "kind"), f"{kp}.kind",
-                  f"unknown stage kind '{kind}' (valid: {valid_list(kinds)}){closest(kind, kinds)}")
+                  f"unknown stage kind '{kind}' (valid: {valid_list(kinds)}){closest(kind, kinds)}"
+                  + registry.import_errors_text())
     earlier = [s.name for s in scen.stages]
     if name in earlier:
         probs.add(get(node, "name"), f"{kp}.name", f"stage name '{name}' given twice")
@@ -579,12 +582,12 @@ def _build(root, path: Path, sha: str, probs: Problems, prefix: str = "") -> Sce
 
 def _check_blocks(camp: CampaignSpec, probs: Problems, kp: str):
     from . import registry
-    registry.discover()
     for j, b in enumerate(camp.blocks):
-        if b.block not in registry.BLOCKS:
+        if registry.lookup(registry.BLOCKS, b.block) is None:
             names = sorted(registry.BLOCKS)
             probs.add(b.loc.line, f"{kp}.blocks[{j}].block",
-                      f"unknown block '{b.block}' (valid: {valid_list(names)}){closest(b.block, names)}")
+                      f"unknown block '{b.block}' (valid: {valid_list(names)}){closest(b.block, names)}"
+                      + registry.import_errors_text())
             continue
         keys = getattr(registry.BLOCKS[b.block], "settings_keys", None)
         if keys is not None and isinstance(b.settings, dict):

@@ -1,0 +1,125 @@
+"""The cosim CLI through subprocess: exit codes 0/1/2 and the messages."""
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "scenarios/demo_joint.yaml"
+BAD = ROOT / "tests/bad_scenarios"
+
+
+def cosim(*args, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def short_demo(tmp_path_factory):
+    p = tmp_path_factory.mktemp("cli")
+    text = DEMO.read_text().replace("file: demo/", f"file: {DEMO.parent}/demo/")
+    (p / "demo.yaml").write_text(text.replace("max_trials: 8", "max_trials: 3"))
+    return p / "demo.yaml"
+
+
+@pytest.fixture(scope="module")
+def demo_run(short_demo):
+    out = short_demo.parent / "run"
+    r = cosim("run", short_demo, "--out", out, "--quiet")
+    return r, out
+
+
+def test_check_prints_order_and_loop_latency():
+    r = cosim("check", DEMO)
+    assert r.returncode == 0, r.stderr
+    assert "base rate 3000 Hz" in r.stdout
+    assert "ticks 0 (1/3): joint -> valve" in r.stdout
+    assert "joint -> valve -> joint: 1 boundary, 1 ms" in r.stdout
+    assert "all 2 unit instances instantiated and initialized" in r.stdout
+
+
+@pytest.mark.parametrize("name, fragment", [
+    ("unknown_port", "unknown_port.yaml:11: connections[1]: 'thetta' is not a port of joint"),
+    ("algebraic_loop", "algebraic_loop.yaml:10: connections[0]: algebraic loop through units ctrl, filt"),
+    ("unknown_key", "unknown_key.yaml:10: units.a.rates: unknown key"),
+], ids=["port", "loop", "key"])
+def test_check_of_a_bad_scenario_exits_2_naming_file_line_key(name, fragment):
+    r = cosim("check", BAD / f"{name}.yaml", cwd=BAD)
+    assert r.returncode == 2
+    assert fragment in r.stderr
+
+
+def test_run_writes_the_run_directory(demo_run):
+    r, out = demo_run
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["scenario"] == "demo_joint" and len(s["trials"]) == 3
+    assert s["trials"][2]["error"] < s["trials"][0]["error"]
+    assert r.stderr == ""                                   # --quiet
+
+
+def test_run_refuses_to_overwrite_and_resume_finishes(demo_run, short_demo):
+    _, out = demo_run
+    r = cosim("run", short_demo, "--out", out)
+    assert r.returncode == 2 and f"--resume {out}" in r.stderr
+    r = cosim("run", "--resume", out, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert len(json.loads((out / "summary.json").read_text())["trials"]) == 3
+
+
+def test_report_writes_figures_and_markdown(demo_run):
+    _, out = demo_run
+    r = cosim("report", out)
+    assert r.returncode == 0, r.stderr
+    md = (out / "report.md").read_text()
+    assert "| 2 |" in md and "learning_curve.png" in md
+    assert (out / "plots/learning_curve.png").stat().st_size > 1000
+
+
+def test_a_failing_fmu_exits_1_with_unit_time_status_and_log(tmp_path):
+    p = tmp_path / "fail.yaml"
+    p.write_text(textwrap.dedent("""
+        name: failing
+        duration_s: 1
+        units:
+          bad: {python: "orchestrator.mock_units:FailAt", rate: 10, parameters: {t_fail: 0.5},
+                inputs: {u: 1.0}}
+        record:
+          r: {rate: 10, signals: [bad.y]}
+        campaign: {max_trials: 2}
+        """))
+    r = cosim("run", p, "--out", tmp_path / "run")
+    assert r.returncode == 1
+    assert "unit 'bad' failed at t=0.5 s" in r.stderr and "deliberate failure at t=0.5" in r.stderr
+    assert (tmp_path / "run/trials/trial_000.h5").is_file()
+    assert "finished trials are kept" in r.stderr
+
+
+def test_bad_arguments_exit_2(tmp_path):
+    assert cosim("frobnicate").returncode == 2
+    r = cosim("run")
+    assert r.returncode == 2 and "give SCENARIO.yaml" in r.stderr
+    r = cosim("report", tmp_path)
+    assert r.returncode == 2 and "not a run directory" in r.stderr
+    r = cosim("check", tmp_path / "nope.yaml")
+    assert r.returncode == 2 and "no such scenario file" in r.stderr
+    r = cosim("inspect", tmp_path / "nope.fmu")
+    assert r.returncode == 2
+
+
+def test_an_fmu_that_fails_initialization_is_bad_input(tmp_path):
+    text = DEMO.read_text().replace("file: demo/", f"file: {DEMO.parent}/demo/")
+    text = text.replace("K_F: 2.0e-5", "K_F: -1.0")             # negative gain: init refuses
+    (tmp_path / "neg.yaml").write_text(text)
+    r = cosim("check", tmp_path / "neg.yaml")
+    assert r.returncode == 2
+    assert "unit 'valve' failed" in r.stderr and "K_F" in r.stderr
+
+
+def test_schema_is_in_sync_with_the_checked_in_file():
+    r = cosim("schema")
+    assert r.returncode == 0
+    assert json.loads(r.stdout) == json.loads((ROOT / "scenarios/scenario.schema.json").read_text())
