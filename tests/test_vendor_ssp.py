@@ -13,7 +13,7 @@ import yaml
 
 from orchestrator.vendor.port_map import parse_port_map
 from orchestrator.vendor.ssp import (SspConnection, SspError, SspUnit, SystemDescription, export_ssp,
-                                     import_ssd, read_ssp, validate_ssd)
+                                     import_ssd, read_ssp, system_from_scenario, validate_ssd)
 
 sys.path.insert(0, str(Path(__file__).parent))
 from vendor_fmus import axis_run, axis_scenario, cosim, vendor_fmus  # noqa: E402,F401
@@ -53,8 +53,12 @@ def test_exported_ssd_validates_and_reads_back(vendor_fmus, tmp_path):
 
 
 def test_reimported_ssp_runs_to_the_same_results(vendor_fmus, axis_run, tmp_path):
-    axis_scenario(tmp_path, vendor_fmus["Mass_Damper"])          # writes ref.csv here
-    ssp = export_ssp(axis_system(vendor_fmus), tmp_path / "axis.ssp")
+    """Scenario -> SystemDescription -> .ssp -> scenario skeleton -> cosim run."""
+    from orchestrator.scenario import load_scenario
+    orig = axis_scenario(tmp_path, vendor_fmus["Mass_Damper"])   # the scenario of axis_run
+    system = system_from_scenario(load_scenario(orig))
+    assert [u.name for u in system.units] == ["ctrl", "plant"] and len(system.connections) == 3
+    ssp = export_ssp(system, tmp_path / "axis.ssp")
     doc = yaml.safe_load(import_ssd(ssp, tmp_path / "unpacked"))
     doc["name"] = "reimported"
     doc["sources"] = {"ref": {"file": "ref.csv", "time_column": "t", "rate": 250,
