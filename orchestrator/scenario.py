@@ -316,6 +316,8 @@ class StageSpec:
     tables_from: list[str]
     #: the scenario as this stage sees it (top level merged with its overrides)
     scenario: "Scenario | None" = None
+    #: False if its overrides had problems (its wiring is then not checked)
+    built: bool = True
 
 
 @dataclass
@@ -441,12 +443,15 @@ def load_scenario(path, wiring: bool = True, overrides: str | None = None) -> Sc
     if not probs:
         scen = _build(root, path, sha, probs)
         _import_modules(scen, probs)
+        top_ok = not probs
         stages = get(root, "stages")
         for i, st in enumerate(stages.value if stages is not None else []):
             _load_stage(scen, root, st, i, path, sha, probs)
-        if wiring and not probs:
+        if wiring and top_ok:
+            # a problem in one stage (its kind, its overrides) does not hide the
+            # wiring problems of the others: each stage's system is checked if it built
             from .wiring import check_wiring
-            targets = [st.scenario for st in scen.stages] if scen.stages else [scen]
+            targets = [st.scenario for st in scen.stages if st.built] if scen.stages else [scen]
             done = set()
             for s in targets:
                 if s is not None and id(s) not in done:
@@ -505,6 +510,7 @@ def _load_stage(scen: Scenario, root, node, i: int, path: Path, sha: str, probs:
                       f"'{t}' is not an earlier stage (valid: {valid_list(earlier)}){closest(t, earlier)}")
     over = get(node, "overrides")
     stage_scen = scen
+    built = True
     if over is not None:
         merged = merge_nodes(root, over)
         before = len(probs.items)
@@ -516,11 +522,12 @@ def _load_stage(scen: Scenario, root, node, i: int, path: Path, sha: str, probs:
         if len(probs.items) == before:
             stage_scen = _build(merged, path, sha, probs, prefix=f"{kp}.overrides.")
             stage_scen.stages = []
+        built = len(probs.items) == before
     if kind == "campaign" and stage_scen.campaign is None:
         probs.add(node, kp, "a campaign stage needs 'campaign:' (top level or in overrides)")
     scen.stages.append(StageSpec(name, kind, _loc(probs, node),
                                  _get_plain(node, "settings", {}) or {}, list(tables_from),
-                                 stage_scen))
+                                 stage_scen, built))
 
 
 def _build(root, path: Path, sha: str, probs: Problems, prefix: str = "") -> Scenario:
