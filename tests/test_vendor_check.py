@@ -113,3 +113,14 @@ def test_crash_in_the_first_step_is_a_problem_not_a_dead_checker(faulty_fmus):
     role = FmuRole(inputs={"u": "m/s"}, outputs={"y": "m"}, rate=Fraction(1000), parameters={"fault_time": 0.0})
     probs = errors(check_fmu(faulty_fmus["Crashing"], role))
     assert len(probs) == 1 and "the FMU crashed (SIGSEGV) during the first communication step" in probs[0].message
+
+
+def test_step_capabilities_against_the_role(vendor_fmus):
+    # Mass_Damper CS: maxOutputDerivativeOrder = 1, variable step allowed
+    pm = parse_port_map(GOOD_MAP, "pm")
+    probs = errors(check_fmu(vendor_fmus["Mass_Damper"], FmuRole(**ROLE, output_derivative_order=2), pm,
+                             probe=False))
+    assert [p.message for p in probs] == ["the master needs output derivatives of order 2, the FMU "
+                                          "provides up to 1"]
+    assert errors(check_fmu(vendor_fmus["Mass_Damper"], FmuRole(**ROLE, output_derivative_order=1,
+                                                                 variable_step=True), pm, probe=False)) == []
