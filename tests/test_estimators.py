@@ -151,3 +151,20 @@ def test_accelerometer_specific_force():
     a = np.random.default_rng(0).standard_normal((5, 3))
     np.testing.assert_allclose(acceleration_from_specific_force(specific_force(a, gravity=g, rotation=R),
                                                                 gravity=g, rotation=R), a, atol=1e-12)
+
+
+def test_kalman_pulse_responses_reproduce_the_estimate(data):
+    t, zk, z, ya = data["y"]
+    ya = ya - ya.mean()
+    ext = extend_with_derivatives(model_of(**{k: AXES["y"][k] for k in ("fr", "zeta")}))
+    R2 = accelerometer_residual_covariance(ext, zk, ya, acc_lag=1)
+    kf = stationary_kalman(ext, r=1e-6, R2=R2, acc_lag=1)
+    g_kin, g_acc = kf.pulse_responses(zk.size)
+    # zero initial conditions on both inputs, as the pulse responses assume
+    u = zk - zk[0]
+    ya = ya.copy()
+    ya[0] = 0.0
+    lin = np.convolve(g_kin[:, 0, 0], u)[: u.size] + np.convolve(g_acc[:, 0, 0], ya)[: u.size]
+    ref = kf.estimate(u, ya)
+    np.testing.assert_allclose(lin, ref, atol=1e-12 + 1e-9 * np.max(np.abs(ref)))
+    assert np.max(np.abs(g_acc[:2])) == 0.0  # the lag: an acceleration pulse shows two samples later

@@ -207,6 +207,37 @@ class StationaryKalman:
             x = F @ x + m.B @ u2[k] + self.K @ y2[k]
         return z[:, 0] if one_d else z
 
+    def pulse_responses(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pulse responses of the (linear, time-invariant) estimator, for lifted analysis.
+
+        Parameters
+        ----------
+        n : int
+            Number of samples.
+
+        Returns
+        -------
+        (numpy.ndarray, numpy.ndarray)
+            ``g_kin[k, i, j]``: response of ``z_hat_i`` at sample k to a unit
+            pulse at sample 0 in the kinematic position ``u_j`` (m/m);
+            ``g_acc[k, i, j]``: the same for the accelerometer ``y_a,j``
+            (m per m/s^2), including ``acc_lag``. Zero initial state, so
+            ``z_hat = sum_k g_kin[k] u[t-k] + g_acc[k] y_a[t-k]``.
+        """
+        m = self.model
+        F = m.A - self.K @ m.C
+        p = m.M.shape[0]
+        out = []
+        for Bin, lag in ((m.B, 0), (self.K, self.acc_lag)):
+            g = np.zeros((n, p, Bin.shape[1]))
+            x = np.zeros((m.A.shape[0], Bin.shape[1]))
+            # z_hat(t) = M x(t), x(t+1) = F x(t) + Bin v(t): pulse at t = lag enters x at lag + 1
+            for k in range(lag + 1, n):
+                x = Bin if k == lag + 1 else F @ x
+                g[k] = m.M @ x
+            out.append(g)
+        return out[0], out[1]
+
 
 def stationary_kalman(ext: ExtendedModel, *, r: float, R2: np.ndarray, acc_lag: int) -> StationaryKalman:
     """Stationary Kalman predictor gain for model (27), ``R1 = r I``.
