@@ -204,6 +204,7 @@ def run_campaign(scenario: Scenario, rundir: RunDir, *, system: System | None = 
             if m is not None and (best is None or m < metrics[best]):
                 best, best_tables = i, res.tables
                 rundir.write_best(best_tables, best)
+            progress.metric(i, m, best)
             if rule is not None and m is not None and rule.observe(m):
                 stopped = rule.stopped_because
             if out.stop:

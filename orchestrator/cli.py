@@ -114,6 +114,8 @@ def _check(a) -> int:
             continue
         done.add(id(s))
         print(check_report(s.wiring, s))
+        for w in s.warnings:
+            print(f"warning: {w}")
         if not a.no_instantiate:
             from .system import System
             try:

@@ -159,3 +159,24 @@ class Sink(_Base):
 
     def exchange(self, t):
         self.sig[self.outs["echo"]] = self.sig[self.ins["u"]]
+
+
+class InterruptAt(_Base):
+    """Raises KeyboardInterrupt in do_step at ``t_stop`` s of trial ``trial``
+    (as a Ctrl-C in the middle of a trial would); output y = t."""
+
+    outputs = {"y": PortInfo("y", "s")}
+    parameters = {"t_stop": PortInfo("t_stop", "s", start=0.5), "trial": PortInfo("trial", start=1)}
+    feedthrough = {"y": set()}
+    defaults = {"t_stop": 0.5, "trial": 1.0}
+    armed = True
+
+    def set_trial(self, index):
+        self.index = index
+
+    def exchange(self, t):
+        self.sig[self.outs["y"]] = t
+
+    def do_step(self, t, h):
+        if InterruptAt.armed and getattr(self, "index", 0) == self.p["trial"] and t >= self.p["t_stop"]:
+            raise KeyboardInterrupt

@@ -51,3 +51,11 @@ class Progress:
         else:
             self.stream.write(line + "\n")
         self.stream.flush()
+
+    def metric(self, index: int, metric, best) -> None:
+        """The learning block's metric of a finished trial."""
+        if self.quiet or metric is None:
+            return
+        self.stream.write(f"  trial {index}: error {metric:.6g}"
+                          f"{'  (best so far)' if best == index else ''}\n")
+        self.stream.flush()

@@ -202,3 +202,36 @@ def test_stages_pass_tables_and_apply_overrides(tmp_path):
     short = RunDir(tmp_path / "study/shorter").read_trial(0)["result"]
     assert len(short.signals["sink.echo"]) == 5
     assert json.loads((tmp_path / "study/start/outputs.json").read_text())["level"] == 1
+
+
+def test_ctrl_c_inside_a_trial_keeps_the_finished_trials_and_resume_completes(tmp_path):
+    from orchestrator.mock_units import InterruptAt
+    p = tmp_path / "i.yaml"
+    p.write_text(textwrap.dedent(f"""
+        name: interrupted
+        duration_s: 1
+        units:
+          clock: {{python: "{MOCK}:InterruptAt", rate: 10, parameters: {{t_stop: 0.5, trial: 2}}}}
+        sources:
+          cmd: {{rate: 10, ports: {{u: u}}}}
+        record:
+          r: {{rate: 10, signals: [clock.y, cmd.u]}}
+        campaign:
+          max_trials: 4
+          stop: max-trials
+          blocks:
+            - block: test_scripted_metric
+              settings: {{metrics: [4.0, 3.0, 2.0, 1.0]}}
+        """))
+    rd = RunDir(tmp_path / "run")
+    InterruptAt.armed = True
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_campaign(load_scenario(p), rd)
+    finally:
+        InterruptAt.armed = False
+    assert rd.finished_trials() == [0, 1]          # trial 2 never ended: nothing half-written
+    r = run_campaign(load_scenario(p), rd, resume=True)
+    assert [t["error"] for t in r.summary["trials"]] == [4.0, 3.0, 2.0, 1.0]
+    last = rd.read_trial(3)["result"]
+    np.testing.assert_array_equal(last.signals["cmd.u"], np.full(10, 3.0))   # +1 per trial

@@ -123,3 +123,28 @@ def test_schema_is_in_sync_with_the_checked_in_file():
     r = cosim("schema")
     assert r.returncode == 0
     assert json.loads(r.stdout) == json.loads((ROOT / "scenarios/scenario.schema.json").read_text())
+
+
+def test_ctrl_c_exits_130_and_resume_continues(short_demo, tmp_path):
+    import signal
+    import time
+    text = short_demo.read_text().replace("max_trials: 3", "max_trials: 6")
+    scen = tmp_path / "long.yaml"
+    scen.write_text(text)
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", "run", str(scen), "--out",
+                             str(out), "--quiet"], cwd=ROOT, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 240
+    while not (out / "trials/trial_001.h5").exists() and proc.poll() is None:
+        assert time.monotonic() < deadline
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=240)
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the interrupt arrived")
+    assert proc.returncode == 130 and f"cosim run --resume {out}" in err
+    done = json.loads((out / "summary.json").read_text())["trials"]
+    assert 1 <= len(done) < 6
+    r = cosim("run", "--resume", out, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert len(json.loads((out / "summary.json").read_text())["trials"]) == 6
