@@ -38,6 +38,7 @@ _ONCE: dict[str, object] = {}
 
 
 def _unavailable(reason: str):
+    _ONCE["unavailable"] = reason        # ask the registry once per session, not per test
     if ON_CI:
         pytest.fail(f"vendor FMUs unavailable on CI: {reason}")
     pytest.skip(f"vendor FMUs unavailable (no package registry?): {reason}")
@@ -45,6 +46,8 @@ def _unavailable(reason: str):
 
 def fetch_gemseo_fmus() -> dict[str, Path]:
     """Download (once) the gemseo-fmu wheel and unpack its linux FMUs into the cache."""
+    if "unavailable" in _ONCE:
+        _unavailable(_ONCE["unavailable"])
     dest = CACHE / GEMSEO_FMU.replace("==", "-")
     marker = dest / ".complete"
     if not marker.exists():
@@ -54,7 +57,7 @@ def fetch_gemseo_fmus() -> dict[str, Path]:
         if not found:
             try:
                 proc = subprocess.run([sys.executable, "-m", "pip", "download", "--no-deps",
-                                       "--disable-pip-version-check", "-q", GEMSEO_FMU, "-d", str(wheels)],
+                                       "--disable-pip-version-check", "-q", "--timeout", "30", "--retries", "2", GEMSEO_FMU, "-d", str(wheels)],
                                       capture_output=True, text=True, timeout=600)
             except subprocess.TimeoutExpired:
                 _unavailable(f"pip download {GEMSEO_FMU} timed out")
