@@ -43,6 +43,12 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("run_dir", type=Path)
     p = sub.add_parser("schema", help="print the scenario JSON Schema")
     p.add_argument("--out", type=Path)
+    p = sub.add_parser("ssp-export", help="export a scenario's FMU system as an SSP archive")
+    p.add_argument("scenario", type=Path)
+    p.add_argument("out", type=Path, help="the .ssp to write")
+    p = sub.add_parser("ssp-import", help="print a scenario skeleton for an .ssp/.ssd")
+    p.add_argument("ssd", type=Path)
+    p.add_argument("--extract-to", type=Path, help="where the archive's FMUs are unpacked")
     return ap
 
 
@@ -54,7 +60,8 @@ def main(argv=None) -> int:
     a = _parser().parse_args(argv)
     try:
         return {"build-fmus": _build, "inspect": _inspect, "check": _check, "run": _run,
-                "report": _report, "schema": _schema}[a.cmd](a)
+                "report": _report, "schema": _schema, "ssp-export": _ssp_export,
+                "ssp-import": _ssp_import}[a.cmd](a)
     except KeyboardInterrupt:
         _err("interrupted" + (f"; finished trials are kept, continue with: cosim run --resume "
                               f"{getattr(a, '_out', '')}" if getattr(a, "_out", None) else ""))
@@ -202,6 +209,31 @@ def _schema(a) -> int:
         a.out.write_text(text)
     else:
         print(text, end="")
+    return EXIT_OK
+
+
+def _ssp_export(a) -> int:
+    from .scenario import ScenarioError
+    from .vendor.ssp import SspError, export_ssp, system_from_scenario
+    try:
+        scen = _load(a.scenario)
+        print(export_ssp(system_from_scenario(scen), a.out))
+    except (ScenarioError, SspError) as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
+    return EXIT_OK
+
+
+def _ssp_import(a) -> int:
+    from .vendor.ssp import SspError, import_ssd
+    if not a.ssd.is_file():
+        _err(f"{a.ssd}: no such file")
+        return EXIT_BAD_INPUT
+    try:
+        print(import_ssd(a.ssd, a.extract_to), end="")
+    except SspError as e:
+        _err(str(e))
+        return EXIT_BAD_INPUT
     return EXIT_OK
 
 

@@ -148,3 +148,15 @@ def test_ctrl_c_exits_130_and_resume_continues(short_demo, tmp_path):
     r = cosim("run", "--resume", out, "--quiet")
     assert r.returncode == 0, r.stderr
     assert len(json.loads((out / "summary.json").read_text())["trials"]) == 6
+
+
+def test_ssp_export_of_an_fmu_system_and_refusal_of_python_units(tmp_path, short_demo):
+    r = cosim("ssp-export", short_demo, tmp_path / "demo.ssp")
+    assert r.returncode == 0, r.stderr
+    r = cosim("ssp-import", tmp_path / "demo.ssp", "--extract-to", tmp_path / "x")
+    assert r.returncode == 0 and "joint:" in r.stdout and "valve.valve_cmd" in r.stdout
+    py = tmp_path / "py.yaml"
+    py.write_text("name: py\nduration_s: 1\nunits:\n"
+                  "  c: {python: 'orchestrator.mock_units:Clock', rate: 10}\n")
+    r = cosim("ssp-export", py, tmp_path / "no.ssp")
+    assert r.returncode == 2 and "units.c: a Python unit" in r.stderr

@@ -239,3 +239,24 @@ def test_trial_of_one_fmu_matches_fmpy_simulate(tmp_path, builtin_fmus, version)
     np.testing.assert_allclose(r.signals["joint.theta_true"], ref["theta_true"][:n], rtol=1e-12, atol=0)
     np.testing.assert_allclose(r.signals["joint.p_a"], ref["p_a"][:n], rtol=1e-12)
     assert r.signals["joint.theta_true"][-1] - 1.0 > 1e-3     # the valve moved the joint
+
+
+def test_isolated_fmu_unit_gives_the_in_process_result(tmp_path, builtin_fmus):
+    path = builtin_fmus[("HydraulicJoint", 2)]
+    body = f"""
+        name: iso
+        duration_s: 0.2
+        units:
+          joint: {{fmu: {path}, rate: 1000, ISO parameters: {{theta0: 1.0, seed: 3}},
+                  inputs: {{valve_cmd: 0.05}}}}
+        record:
+          r: {{rate: 1000, signals: [joint.theta, joint.theta_true]}}
+        """
+    out = {}
+    for name, iso in (("inproc", ""), ("isolated", "isolate: true, timeout_s: 30,")):
+        s = load(tmp_path, body.replace("ISO", iso), name=f"{name}.yaml")
+        with System(s) as sys_:
+            out[name] = run_trial(sys_)
+    assert out["isolated"].status == "ok"
+    for sig in ("joint.theta", "joint.theta_true"):
+        np.testing.assert_array_equal(out["isolated"].signals[sig], out["inproc"].signals[sig])
