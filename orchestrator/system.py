@@ -153,7 +153,7 @@ class System:
             inputs[inst].append((port, s, 1.0, 0.0))
 
         ops: list[UnitOps] = []
-        self._python_scaled = {}
+        self._python_slots = {}
         for name, inst in w.instances.items():
             spec = inst.spec
             per = w.periods[name]
@@ -172,7 +172,7 @@ class System:
                 if scaled:
                     unit = _ScaledInputs(unit, scaled)
                 self.units[name] = unit
-                self._python_scaled[name] = (in_slots, {p: out_slot[(name, p)]
+                self._python_slots[name] = (in_slots, {p: out_slot[(name, p)]
                                                         for p in inst.iface.outputs})
                 ops.append(UnitOps(name, per, h, python=unit,
                                    log_lines=getattr(unit, "log_lines", [])))
@@ -233,7 +233,7 @@ class System:
                              np.array([src_slot[(s, c)] for c in range(len(lay.columns))], np.int64))
                    for s, lay in w.sources.items()]
         self.signals = np.array(slots, dtype=float)
-        for name, (ins, outs) in self._python_scaled.items():
+        for name, (ins, outs) in self._python_slots.items():
             self.units[name].bind(self.signals, ins, outs)
         self._initial_signals = self.signals.copy()
         self.program = Program(self.base_rate, self.n_ticks, self.signals, ops, players, recs,

@@ -235,3 +235,40 @@ def test_ctrl_c_inside_a_trial_keeps_the_finished_trials_and_resume_completes(tm
     assert [t["error"] for t in r.summary["trials"]] == [4.0, 3.0, 2.0, 1.0]
     last = rd.read_trial(3)["result"]
     np.testing.assert_array_equal(last.signals["cmd.u"], np.full(10, 3.0))   # +1 per trial
+
+
+CALLS = {"make": 0}
+
+
+@register_stage("test_counted_command")
+def counted_command(ctx):
+    CALLS["make"] += 1
+    return {"tables": {"cmd": np.full((10, 1), 7.0)}}
+
+
+def test_resume_of_a_study_skips_finished_stages(tmp_path):
+    s = mock_scenario(tmp_path, """
+        campaign:
+          max_trials: 4
+          stop: max-trials
+          blocks:
+            - block: test_interrupt
+            - block: test_scripted_metric
+              settings: {metrics: [4.0, 3.0, 2.0, 1.0]}
+        stages:
+          - {name: make, kind: test_counted_command}
+          - {name: learn, kind: campaign, tables_from: [make]}
+        """)
+    CALLS["make"] = 0
+    INTERRUPT["at"] = 2
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_study(s, tmp_path / "study")
+    finally:
+        INTERRUPT["at"] = None
+    status, _ = run_study(s, tmp_path / "study", resume=True)
+    assert status == "ok" and CALLS["make"] == 1          # the finished stage is not run again
+    learn = RunDir(tmp_path / "study/learn")
+    assert [t["error"] for t in learn.summary()["trials"]] == [4.0, 3.0, 2.0, 1.0]
+    np.testing.assert_array_equal(learn.read_trial(3)["result"].signals["sink.echo"],
+                                  np.full(10, 10.0))       # 7 from the stage, +1 per trial
