@@ -290,8 +290,10 @@ class StageContext:
     def build_system(self, scenario: Scenario | None = None) -> System:
         return System(scenario or self.scenario)
 
-    def run_trial(self, system: System, index: int = 0, tables: dict | None = None) -> TrialResult:
-        self.progress.start_trial(index, 1)
+    def run_trial(self, system: System, index: int = 0, tables: dict | None = None,
+                  of: int | None = None) -> TrialResult:
+        """Run one trial with progress output (``of``: how many the procedure runs)."""
+        self.progress.start_trial(index, of)
         res = run_trial(system, index, tables, progress=self.progress.within)
         self.progress.end_trial(res)
         return res

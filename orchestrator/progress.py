@@ -23,7 +23,10 @@ class Progress:
         if not self.quiet:
             print(text, file=self.stream, flush=True)
 
-    def start_trial(self, index: int, total: int) -> None:
+    def _label(self) -> str:
+        return f"trial {self._trial + 1}" + (f"/{self._total}" if self._total else "")
+
+    def start_trial(self, index: int, total: int | None) -> None:
         self._trial, self._total, self._t0 = index, total, time.monotonic()
         self.within(0.0)
 
@@ -36,7 +39,7 @@ class Progress:
         self._last = now
         n = int(round(self.width * fraction))
         bar = "#" * n + "." * (self.width - n)
-        self.stream.write(f"\rtrial {self._trial + 1}/{self._total} [{bar}] "
+        self.stream.write(f"\r{self._label()} [{bar}] "
                           f"{100 * fraction:5.1f}% {now - self._t0:6.1f} s")
         self.stream.flush()
 
@@ -45,7 +48,7 @@ class Progress:
             return
         dt = time.monotonic() - self._t0
         state = "ok" if result.status == "ok" else f"FAILED: {result.error}".split("\n")[0]
-        line = f"trial {self._trial + 1}/{self._total} done in {dt:.1f} s ({state})"
+        line = f"{self._label()} done in {dt:.1f} s ({state})"
         if self.tty:
             self.stream.write("\r" + line.ljust(self.width + 40) + "\n")
         else:
