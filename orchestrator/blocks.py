@@ -52,6 +52,7 @@ class PTypeIlc:
 
     settings_keys = {k: "" for k in ("command", "reference", "measured", "gamma", "cutoff_hz",
                                      "order", "lead", "lower", "upper", "rate_limit")}
+    required_settings = ("command", "reference", "measured", "gamma")
 
     def __init__(self, settings: dict, context):
         s = dict(settings)

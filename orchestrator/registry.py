@@ -15,8 +15,9 @@ add derived signals to ``result.signals`` and return ``metric=None``), then
 the learning block, which returns the metric of the trial just run and the
 command tables of the next trial (``BlockOutput.tables``: source name ->
 table of shape (n_rows, n_columns), columns in the source's port order, per
-member). Optional class attribute ``settings_keys`` (a dict key -> doc)
-lets the scenario check reject unknown settings. Optional methods
+member). Optional class attributes ``settings_keys`` (a dict key -> doc)
+and ``required_settings`` (names) let the scenario check reject unknown and
+missing settings before anything runs. Optional methods
 ``get_state() -> dict`` / ``set_state(dict)`` (numpy arrays, numbers) make a
 block with memory beyond the command resumable; without them the campaign
 reconstructs the block by replaying nothing: only the tables are restored.

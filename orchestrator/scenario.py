@@ -296,6 +296,8 @@ class BlockSpec:
     block: str
     loc: Loc
     settings: dict
+    #: setting name -> line (messages about one setting point at it)
+    setting_lines: dict = field(default_factory=dict)
 
 
 @dataclass
@@ -569,7 +571,8 @@ def _build(root, path: Path, sha: str, probs: Problems, prefix: str = "") -> Sce
         blocks = []
         for j, b in enumerate((get(cn, "blocks").value if get(cn, "blocks") is not None else [])):
             blocks.append(BlockSpec(plain(get(b, "block")), _loc(probs, b),
-                                    _get_plain(b, "settings", {}) or {}))
+                                    _get_plain(b, "settings", {}) or {},
+                                    {k: line_of(kn) for k, kn, _ in items(get(b, "settings"))}))
         camp = CampaignSpec(_loc(probs, cn), plain(get(cn, "max_trials")),
                             _get_plain(cn, "stop", "error-increased"),
                             _get_plain(cn, "tolerance"), blocks)
@@ -596,13 +599,21 @@ def _check_blocks(camp: CampaignSpec, probs: Problems, kp: str):
                       f"unknown block '{b.block}' (valid: {valid_list(names)}){closest(b.block, names)}"
                       + registry.import_errors_text())
             continue
-        keys = getattr(registry.BLOCKS[b.block], "settings_keys", None)
-        if keys is not None and isinstance(b.settings, dict):
+        cls = registry.BLOCKS[b.block]
+        keys = getattr(cls, "settings_keys", None)
+        if not isinstance(b.settings, dict):
+            probs.add(b.loc.line, f"{kp}.blocks[{j}].settings", "expected a mapping")
+            continue
+        if keys is not None:
             for k in b.settings:
                 if k not in keys:
-                    probs.add(b.loc.line, f"{kp}.blocks[{j}].settings.{k}",
+                    probs.add(b.setting_lines.get(k, b.loc.line), f"{kp}.blocks[{j}].settings.{k}",
                               f"unknown setting of block '{b.block}' (valid: {valid_list(keys)})"
                               f"{closest(k, keys)}")
+        for k in getattr(cls, "required_settings", ()):
+            if k not in b.settings:
+                probs.add(b.loc.line, f"{kp}.blocks[{j}].settings.{k}",
+                          f"block '{b.block}' needs setting '{k}'")
 
 
 def _load_set(name, node, base: Path, probs: Problems, kp: str) -> SetSpec:

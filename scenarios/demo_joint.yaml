@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=scenario.schema.json
 # Demo: one hydraulic elbow (HydraulicJoint FMU) under its valve controller
 # (ValveController FMU, eq. (1) of seed 000) at 1 kHz, following a 120 Hz
 # position command from a CSV file. The proportional gain is worn to a quarter
