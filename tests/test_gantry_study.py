@@ -1,0 +1,116 @@
+"""The Gantry-Tau study (orchestrator/studies/gantry.py) on the simulated robot:
+motor models, lifted convergence, estimators, time weighting, and learning.
+Seed 001, sections 4-8. Kept short: few trials, the real FMUs and mechanism."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import orchestrator.studies.gantry as g
+from orchestrator.campaign import BlockContext, CampaignState
+from orchestrator.scenario import load_scenario
+from orchestrator.system import System
+from orchestrator.trial import run_trial
+
+SCEN = Path(__file__).resolve().parents[1] / "scenarios"
+PAPER_MOTORS = [(0.03527, 0.9647), (0.03425, 0.9656)]      # eq. (3), motors 1 and 2
+
+
+def _paper_models():
+    return {"motor_models": [{"b": [0, 0, 0, 0, 0, b], "a": [1, -a], "nk": 5}
+                             for b, a in PAPER_MOTORS]}
+
+
+@pytest.fixture(scope="module")
+def case1():
+    """The case-1 campaign stage's scenario (the system without the properties stage)."""
+    scen = load_scenario(SCEN / "gantry_case1.yaml")
+    return [st for st in scen.stages if st.name == "case1"][0].scenario
+
+
+def _block(scenario, settings, system=None, models=None):
+    ctx = BlockContext(scenario, system, {"properties": models} if models else {}, None)
+    return g.GantryIlc(settings, ctx)
+
+
+def test_tukey_weighting_zero_on_lead_parts(case1):
+    blk = _block(case1, {"case": "1", "analysis": False})
+    w, L = blk.weights, blk.learn
+    r = 100
+    assert np.all(w[: L.start - r] == 0) and np.all(w[L.stop + r:] == 0)
+    assert np.all(w[L] == 1.0)
+    ramp = w[L.start - r: L.start]
+    assert np.all(np.diff(ramp) >= 0) and ramp[0] == 0 and ramp[-1] > 0.99
+    # the measure (31) is taken where Q_w = 1 only: the learning part of the path
+    path = blk.ref.path
+    assert L == path.learning and path.lead_in >= r and path.lead_out >= r
+
+
+def test_lifted_sigma_matches_frequency_domain_bound(case1):
+    """sigma-bar of Q(I - L T) from the lifted matrices vs sup_w |Q(1 - L G)|, and the
+    paper's own numbers for its models (3): 0.90 and 0.91 (eq. (33))."""
+    import control
+    from controllers.ilc.lifted import frequency_convergence
+    from controllers.ilc.ql import butterworth_ba
+    blk = _block(case1, {"case": "1", "models_from": "properties"}, models=_paper_models())
+    b, a = butterworth_ba(250.0, 10.0, 2)
+    for i, (bb, aa) in enumerate(PAPER_MOTORS):
+        G = control.tf([bb], [1, -aa, 0, 0, 0, 0], dt=0.004)
+        sup = frequency_convergence(G, gamma=0.9, delta=5, b=b, a=a, fs=250.0, n_points=4096).sup
+        sigma = blk.analysis[f"motor{i + 1}"]["sigma_bar"]
+        assert abs(sigma - sup) / sup < 0.01
+        assert sigma == pytest.approx([0.90, 0.91][i], abs=0.006)
+        assert blk.analysis[f"motor{i + 1}"]["rho"] < sigma
+
+
+def test_case3_lifted_G_is_model_pulse_response():
+    """The lifted T_uz of case 3 reproduces lfilter of the model on an arbitrary input."""
+    from scipy import signal
+    b, a = [0, 0, 0.02, 0.01], [1, -1.2, 0.5]
+    models = {"tool_models": {"ref_to_tool": {"x": {"b": b, "a": a}, "y": {"b": b, "a": a}}}}
+    u = np.random.default_rng(1).standard_normal(300)
+    G = g.case_lifted_G("3", 0, models, 300, 250.0, (4.5, 2.625))
+    assert np.allclose(G @ u, signal.lfilter(b, a, u), atol=1e-12)
+    Gw = g.case_frequency_response("3", 0, models, np.array([0.3]), 250.0, (4.5, 2.625))
+    assert np.allclose(Gw, signal.freqz(b, a, worN=[0.3])[1])
+
+
+def test_case1_ilc_reduces_motor_side_error(case1):
+    """Three iterations of case 1 through the orchestrator (real FMUs, mechanism)."""
+    with System(case1) as system:
+        blk = _block(case1, {"case": "1", "analysis": False}, system=system)
+        ref = blk.ref
+        tables = {"command": g.command_table(system, ref.ry, ref.ryd)}
+        metrics, motor = [], []
+        for k in range(4):
+            res = run_trial(system, k, tables)
+            assert res.status == "ok"
+            out = blk.update(res, CampaignState(k, metrics, res.tables))
+            metrics.append(out.metric)
+            motor.append([out.info["motor_1"], out.info["motor_2"]])
+            tables = out.tables
+    motor = np.array(motor)
+    assert np.allclose(motor[0], 100.0)
+    assert np.all(motor[3] < 15.0), motor          # paper: a few % within ~5 iterations
+    assert np.all(motor[3] < motor[1])
+    assert metrics[3] < 0.5 * metrics[0]           # the tool side improves too, less
+
+
+def test_robust_q_respects_bound_and_learns_to_30hz():
+    """The cases 2-3 Q: |Q||1 - LG| <= ~kappa where the model limits Q, |Q| ~ 1 at low f."""
+    from scipy import signal
+    fs, w = 250.0, np.linspace(0, np.pi, 2048)
+    # a lightly damped 11.5 Hz mode behind the 5-sample delay: |1 - LG| > 1 near it
+    wn, z = 2 * np.pi * 11.5, 0.03
+    sysd = signal.cont2discrete(([wn * wn], [1, 2 * z * wn, wn * wn]), 1 / fs, method="zoh")
+    b, a = np.ravel(sysd[0]), sysd[1]
+    G_w = signal.freqz(np.concatenate([np.zeros(5), b]), a, worN=w)[1]
+    qb, qa = g.robust_qbar(G_w, w, gamma=0.9, delta=5, fs=fs, learn_up_to_hz=30.0, order=2,
+                           kappa=0.9)
+    Q = np.abs(signal.freqz(qb, qa, worN=w)[1]) ** 2
+    prod = Q * np.abs(1 - 0.9 * np.exp(1j * w * 5) * G_w)
+    assert prod.max() < 1.0
+    f = w * fs / (2 * np.pi)
+    assert np.all(Q[f < 3] > 0.9)
