@@ -160,3 +160,10 @@ def test_ssp_export_of_an_fmu_system_and_refusal_of_python_units(tmp_path, short
                   "  c: {python: 'orchestrator.mock_units:Clock', rate: 10}\n")
     r = cosim("ssp-export", py, tmp_path / "no.ssp")
     assert r.returncode == 2 and "units.c: a Python unit" in r.stderr
+
+
+def test_inspect_lists_variables_of_a_built_in_fmu(builtin_fmus):
+    r = cosim("inspect", builtin_fmus[("ValveController", 2)])
+    assert r.returncode == 0, r.stderr
+    for name in ("theta_c", "valve_cmd", "K_theta"):
+        assert name in r.stdout
