@@ -260,3 +260,47 @@ def test_isolated_fmu_unit_gives_the_in_process_result(tmp_path, builtin_fmus):
     assert out["isolated"].status == "ok"
     for sig in ("joint.theta", "joint.theta_true"):
         np.testing.assert_array_equal(out["isolated"].signals[sig], out["inproc"].signals[sig])
+
+
+def test_thirty_seven_joints_from_one_line_with_per_member_parameters(tmp_path, builtin_fmus):
+    names = [f"j{i:02d}" for i in range(37)]
+    (tmp_path / "joints.csv").write_text("name,theta0,K_theta,degradable\n" + "".join(
+        f"{n},{0.5 + 0.01 * i},6.0,{'true' if i < 26 else 'false'}\n" for i, n in enumerate(names)))
+    (tmp_path / "cmd.csv").write_text("t," + ",".join(names) + "\n" + "".join(
+        f"{k / 120!r}," + ",".join(f"{0.5 + 0.01 * i}" for i in range(37)) + "\n" for k in range(13)))
+    s = load(tmp_path, f"""
+        name: joints37
+        duration_s: 0.1
+        sets:
+          joints: {{table: joints.csv}}
+        units:
+          joint: {{fmu: {builtin_fmus[("HydraulicJoint", 2)]}, rate: 1000, for_each: joints,
+                  parameters: {{theta0: {{column: theta0}}}}}}
+          valve: {{fmu: {builtin_fmus[("ValveController", 2)]}, rate: 1000, for_each: joints,
+                  parameters: {{K_theta: {{column: K_theta, scale: 0.25, where: degradable}}}}}}
+        sources:
+          command: {{file: cmd.csv, time_column: t, rate: 120, for_each: joints,
+                    ports: {{theta_c: "{{member}}"}}}}
+        connections:
+          - command.theta_c -> valve.theta_c
+          - joint.theta -> valve.theta
+          - joint.force -> valve.force
+          - valve.valve_cmd -> joint.valve_cmd
+        record:
+          slow: {{rate: 120, signals: [joint.theta_true]}}
+        """)
+    assert len(s.wiring.instances) == 74 and len(s.wiring.links) == 4 * 37
+    with System(s) as sys_:
+        kvr = sys_.units["valve[j00]"].interface.parameters["K_theta"].vr
+        k = [sys_.units[f"valve[{n}]"].slave.getReal([kvr])[0] for n in names]
+        assert k == [1.5] * 26 + [6.0] * 11
+        r = run_trial(sys_)
+    th = r.signals["joint.theta_true"]
+    assert th.shape == (12, 37) and r.members["joint.theta_true"] == names
+    # every joint starts at its own table value; commanded to stay there, each sags
+    # under gravity until the valve controller's proportional action holds it: a
+    # quarter of the gain (the 26 worn joints) sags clearly more (eq. (1) of seed 000)
+    np.testing.assert_allclose(th[0], 0.5 + 0.01 * np.arange(37), rtol=0, atol=1e-12)
+    sag = np.abs(th[-1] - th[0])
+    assert np.all(sag < 0.02)
+    assert sag[:26].min() > 2.0 * sag[26:].max()
