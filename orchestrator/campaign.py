@@ -111,7 +111,16 @@ def run_campaign(scenario: Scenario, rundir: RunDir, *, system: System | None = 
             seeds = {n: derive_seed(scenario.seed, n) for n in system.wiring.instances}
             rundir.write_manifest(scenario, system.fmu_files(), seeds, stage=stage)
         ctx = BlockContext(scenario, system, outputs or {}, rundir)
-        blocks = [registry.BLOCKS[b.block](b.settings, ctx) for b in (camp.blocks if camp else [])]
+        blocks = []
+        for j, b in enumerate(camp.blocks if camp else []):
+            try:
+                blocks.append(registry.BLOCKS[b.block](b.settings, ctx))
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except Exception as e:  # noqa: BLE001 - bad settings are bad input, named by line
+                from .scenario import ScenarioError
+                raise ScenarioError([f"{b.loc}: campaign.blocks[{j}] ({b.block}): "
+                                     f"{type(e).__name__}: {e}"]) from e
         rule = _stop_rule(camp) if camp is not None else None
         entries: list[dict] = []
         metrics: list[float | None] = []

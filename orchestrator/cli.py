@@ -185,6 +185,11 @@ def _run(a) -> int:
     except ScenarioError as e:
         _err(str(e))
         return EXIT_BAD_INPUT
+    except Exception:  # noqa: BLE001 - a bug or an unforeseen failure: the study failed
+        import traceback
+        traceback.print_exc()
+        _err(f"the run failed with an internal error (above); finished trials are kept in {out}")
+        return EXIT_FAILED
     if status != "ok":
         _err(f"the run failed: {message}\n  finished trials are kept in {out}")
         return EXIT_FAILED

@@ -167,3 +167,12 @@ def test_inspect_lists_variables_of_a_built_in_fmu(builtin_fmus):
     assert r.returncode == 0, r.stderr
     for name in ("theta_c", "valve_cmd", "K_theta"):
         assert name in r.stdout
+
+
+def test_a_block_with_an_impossible_setting_is_bad_input(tmp_path, short_demo):
+    text = short_demo.read_text().replace("reference: reference.theta_d", "reference: command.nope")
+    (tmp_path / "b.yaml").write_text(text)
+    r = cosim("run", tmp_path / "b.yaml", "--out", tmp_path / "run", "--quiet")
+    assert r.returncode == 2
+    assert "b.yaml:" in r.stderr and "campaign.blocks[0] (p_type_ilc)" in r.stderr
+    assert "source 'command' has no port 'nope'" in r.stderr
