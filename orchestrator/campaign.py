@@ -334,6 +334,10 @@ def run_study(scenario: Scenario, out: Path, *, resume: bool = False,
     outputs: dict = {}
     listing = []
     t0 = time.monotonic()
+    head = {"scenario": scenario.name, "scenario_file": str(scenario.path),
+            "scenario_sha256": scenario.sha256}
+    if not (resume and (out / "study.json").is_file()):
+        write_json(out / "study.json", {**head, "stages": [], "wall_time_s": 0.0})
     for st in scenario.stages:
         rd = RunDir(out / st.name)
         prev = rd.summary() if resume else None
@@ -375,11 +379,11 @@ def run_study(scenario: Scenario, out: Path, *, resume: bool = False,
             s.setdefault("wall_time_s", time.monotonic() - t0)
             rd.write_summary(s)
         listing.append({"name": st.name, "kind": st.kind, "status": status, "run_dir": st.name})
-        write_json(out / "study.json", {"scenario": scenario.name, "stages": listing,
+        write_json(out / "study.json", {**head, "stages": listing,
                                         "wall_time_s": time.monotonic() - t0})
         if status != "ok":
             return status, f"stage '{st.name}': {message}"
-    write_json(out / "study.json", {"scenario": scenario.name, "stages": listing,
+    write_json(out / "study.json", {**head, "stages": listing,
                                     "wall_time_s": time.monotonic() - t0})
     return "ok", ""
 

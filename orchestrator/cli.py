@@ -143,11 +143,10 @@ def _run(a) -> int:
     if a.resume is not None:
         man = a.resume / "manifest.json"
         study = a.resume / "study.json"
-        if man.is_file():
+        if study.is_file():
+            mf = json.loads(study.read_text())
+        elif man.is_file():
             mf = json.loads(man.read_text())
-        elif study.is_file():
-            first = json.loads(study.read_text())["stages"][0]["run_dir"]
-            mf = json.loads((a.resume / first / "manifest.json").read_text())
         else:
             _err(f"{a.resume}: not a run directory (no manifest.json or study.json)")
             return EXIT_BAD_INPUT

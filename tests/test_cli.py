@@ -176,3 +176,26 @@ def test_a_block_with_an_impossible_setting_is_bad_input(tmp_path, short_demo):
     assert r.returncode == 2
     assert "b.yaml:" in r.stderr and "campaign.blocks[0] (p_type_ilc)" in r.stderr
     assert "source 'command' has no port 'nope'" in r.stderr
+
+
+def test_resume_of_a_study_from_the_command_line(tmp_path):
+    (tmp_path / "st.yaml").write_text(textwrap.dedent("""
+        name: staged
+        duration_s: 1
+        units:
+          c: {python: "orchestrator.mock_units:Clock", rate: 10}
+        record:
+          r: {rate: 10, signals: [c.t]}
+        stages:
+          - {name: one, kind: trial}
+          - {name: two, kind: trial, overrides: {duration_s: 0.5}}
+        """))
+    out = tmp_path / "study"
+    r = cosim("run", tmp_path / "st.yaml", "--out", out, "--quiet")
+    assert r.returncode == 0, r.stderr
+    study = json.loads((out / "study.json").read_text())
+    assert [s["name"] for s in study["stages"]] == ["one", "two"]
+    r = cosim("run", "--resume", out, "--quiet")
+    assert r.returncode == 0, r.stderr
+    r = cosim("report", out)
+    assert r.returncode == 0 and (out / "two/report.md").is_file() and (out / "report.md").is_file()
