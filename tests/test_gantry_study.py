@@ -114,3 +114,65 @@ def test_robust_q_respects_bound_and_learns_to_30hz():
     assert prod.max() < 1.0
     f = w * fs / (2 * np.pi)
     assert np.all(Q[f < 3] > 0.9)
+
+
+@pytest.fixture(scope="module")
+def properties_scenario():
+    scen = load_scenario(SCEN / "gantry_case1.yaml")
+    return [st for st in scen.stages if st.name == "properties"][0].scenario
+
+
+def test_arx_on_simulated_motor_loop_gives_nk5_and_design_pole(properties_scenario):
+    """Section 4.1 on the simulated robot: 1/1.5/2 mm steps, all motors moving;
+    the ARX delay search picks nk = 5 (eq. (3)) and the pole lies near the
+    CascadePPI design (0.9665 on its rigid reference load; paper 0.9647-0.9728)."""
+    scen = properties_scenario
+    fs = float(scen.sources["command"].rate)
+    ref = g.make_reference(scen, None, fs)
+    n = int(round(float(scen.duration_s) * fs))
+    steps = []
+    with System(scen) as system:
+        for k, amp in enumerate((0.001, 0.0015, 0.002)):
+            q, qd = g._steps(ref, n, fs, amp, (0.2, 5.2))
+            res = run_trial(system, k, {"command": g.command_table(system, q, qd)})
+            d = g.measured(res, n, ref.kin)
+            d["q_cmd"] = q
+            steps.append(d)
+    models = g.identify_motor_models(steps, fs)
+    for m in models:
+        assert m["nk"] == 5
+        assert abs(m["pole"] - 0.9665) < 0.015
+        assert m["static_gain"] == pytest.approx(1.0, abs=0.02)
+        assert m["fit_validation"] > 85.0
+
+
+def test_kalman_error_below_kinematic_on_square(case1):
+    """Section 6: model (6) and the Kalman tuning from one nominal square run, the
+    estimate judged on another run (other friction and noise): smaller error than
+    the kinematic tool position z_kin in x and y; the complementary filter too."""
+    from controllers.identification import oe
+    with System(case1) as system:
+        blk = _block(case1, {"case": "1", "analysis": False}, system=system)
+        ref = blk.ref
+        tab = {"command": g.command_table(system, ref.ry, ref.ryd)}
+        runs = [g.measured(run_trial(system, k, tab), ref.n, ref.kin) for k in (0, 1)]
+    fs, L = 250.0, ref.path.learning
+    tm = {"kin_to_tool": {}}
+    for ax in range(2):
+        m = oe(runs[0]["z"][:, ax], runs[0]["zkin"][:, ax], nb=10, nf=10, nk=1, dt=1 / fs)
+        tm["kin_to_tool"]["xy"[ax]] = g._pm(m)
+    models = {"tool_models": tm}
+    acc0 = g.tool_acceleration(runs[0]["acc"])
+    kal = g.tune_kalman(runs[0]["zkin"], acc0, runs[0]["z"], models, fs, L, {})
+    models["kalman"] = kal["settings"]
+    val = runs[1]
+    acc1 = g.tool_acceleration(val["acc"])
+    zk = g.kalman_estimate(val["zkin"], acc1, models, fs)
+    zc = g.estimate("2a", val, models, fs, (4.5, 2.625))
+
+    def rms(e):
+        return np.sqrt(np.mean(e[L] ** 2, axis=0))
+    e_kin, e_kal, e_cf = rms(val["z"] - val["zkin"]), rms(val["z"] - zk), rms(val["z"] - zc)
+    assert np.all(e_kin > 20e-6)                  # the structure really deflects
+    assert np.all(e_kal < 0.5 * e_kin), (e_kal, e_kin)
+    assert np.all(e_cf < e_kin), (e_cf, e_kin)

@@ -226,7 +226,8 @@ def test_square_path_shape():
     assert tr.vy[k] < 0 and abs(tr.vx[k]) < 1e-12
     # the learning part is one whole round: from a corner back to it, at rest there
     L = tr.learning
-    assert tr.x[L.start] == pytest.approx(tr.x[L.stop]) and tr.y[L.start] == pytest.approx(tr.y[L.stop])
+    assert tr.x[L.start] == pytest.approx(tr.x[L.stop])
+    assert tr.y[L.start] == pytest.approx(tr.y[L.stop])
     assert speed[L.start] < 1e-6 and speed[L.stop] < 1e-6
     # position is the integral of the velocity
     from scipy.integrate import cumulative_trapezoid

@@ -53,7 +53,7 @@ def _log(text: str) -> None:
 
 
 # ---------------------------------------------------------------------------------------
-# the mechanism's parameters and the reference path, as the scenario defines them
+# the mechanism's parameters, the reference path and the commands
 
 
 def gantry_params(scenario, unit: str = "gantry"):
@@ -219,7 +219,29 @@ def _run(ctx, system, index: int, q: np.ndarray, qd: np.ndarray):
 def smooth_prbs(n: int, fs: float, amplitude: float, samples_per_bit: int, cutoff_hz: float,
                 seed: int) -> np.ndarray:
     """PRBS of +-amplitude, low-passed (causal 2nd-order Butterworth) to set its
-    frequency content ("adjustable frequency content", section 4.2), unit of amplitude."""
+    frequency content ("adjustable frequency content", section 4.2).
+
+    Parameters
+    ----------
+    n : int
+        Samples.
+    fs : float
+        Sample rate, Hz.
+    amplitude : float
+        PRBS level, unit of the signal (m: 1 mm on each motor, tool side).
+    samples_per_bit : int
+        Clock divider, samples.
+    cutoff_hz : float
+        Low-pass cutoff, Hz.
+    seed : int
+        Selects the sequence.
+
+    Examples
+    --------
+    >>> x = smooth_prbs(2000, 250.0, 1e-3, 8, 10.0, seed=1)
+    >>> bool(np.abs(x).max() < 1.3e-3), bool(abs(x.mean()) < 1e-4)
+    (True, True)
+    """
     from scipy import signal
     from controllers.identification.excitation import prbs
     x = prbs(n, amplitude=amplitude, offset=0.0, samples_per_bit=samples_per_bit, seed=seed)
@@ -328,8 +350,268 @@ def run_experiments(ctx, settings: dict) -> dict:
         system.close()
 
 
+def impulse_resonances(scenario) -> dict:
+    """Section 4.2 impulse test on the scenario's mechanism (braked motors), Hz."""
+    from plants.gantry_tau.impulse import impulse_test
+    p = gantry_params(scenario)
+    return {ax: impulse_test(ax, p).frequency for ax in ("x", "y")}
+
+
 # ---------------------------------------------------------------------------------------
-# Q filter design for the tool-side cases (section 8.2-8.3)
+# identification (controllers.identification): eq. (3) and the roles of (4)-(6)
+
+
+def _pm(m) -> dict:
+    """A PolynomialModel as JSON-able lfilter coefficients (powers of q^-1)."""
+    b, a = m.ba()
+    return {"b": b.tolist(), "a": a.tolist(), "nk": int(m.nk), "nb": int(m.b.size),
+            "na": int(m.a.size - 1), "structure": m.structure,
+            "residual_rms": float(m.residual_rms)}
+
+
+def _fit_percent(y, y_model) -> float:
+    """Normalised fit 100 (1 - |y - y_m| / |y - mean y|), % (System Identification Toolbox)."""
+    y = np.asarray(y, float)
+    return float(100.0 * (1.0 - np.linalg.norm(y - y_model) / np.linalg.norm(y - y.mean())))
+
+
+def identify_motor_models(steps: list, fs: float, na: int = 1, nb: int = 1,
+                          nk_candidates=range(1, 11)) -> list:
+    """ARX motor models (eq. (3)) from the step experiments of section 4.1.
+
+    Each experiment steps up and back down; the up and down halves are
+    separate records. All records except the down step of the middle
+    amplitude (1.5 mm) identify; that one validates, as in Fig. 8.
+
+    Parameters
+    ----------
+    steps : list of dict
+        Step experiments (``q_cmd``, ``q``: (n, 2), rad).
+    fs : float
+        Sample rate, Hz.
+    na, nb : int
+        ARX orders (paper: 1, 1).
+    nk_candidates : iterable of int
+        Delays tried; the least residual wins (paper: nk = 5).
+
+    Returns
+    -------
+    list of dict
+        Per motor: ``b``, ``a`` (lfilter, powers of q^-1), ``nk``, ``fit_validation`` (%).
+    """
+    from controllers.identification import select_delay
+    out = []
+    mid = len(steps) // 2
+    for i in range(2):
+        ident, val = [], None
+        for j, d in enumerate(steps):
+            u, y = d["q_cmd"][:, i], d["q"][:, i]
+            half = len(u) // 2
+            ident.append((y[:half], u[:half]))
+            if j == mid:
+                val = (y[half:], u[half:])
+            else:
+                ident.append((y[half:], u[half:]))
+        m = select_delay([y for y, _ in ident], [u for _, u in ident], na=na, nb=nb,
+                         nk_candidates=list(nk_candidates), dt=1.0 / fs)
+        rec = _pm(m)
+        if val is not None:
+            # validate on deviations from the level before the down step
+            y0, u0 = val[0][0], val[1][0]
+            rec["fit_validation"] = _fit_percent(val[0] - y0, m.simulate(val[1] - u0))
+        rec["pole"] = float(-m.a[1]) if m.a.size == 2 else None
+        rec["static_gain"] = float(m.static_gain)
+        out.append(rec)
+    return out
+
+
+def identify(data: dict, s: dict) -> dict:
+    """Models of sections 4.1-4.2 and the estimator tuning of section 6.
+
+    Returns
+    -------
+    dict
+        ``motor_models`` (eq. (3)), ``tool_models`` with ``ref_to_tool`` (role
+        of (5)), ``ref_to_kin`` (role of (4)) and ``kin_to_tool`` (role of (6)),
+        per axis; ``kalman`` tuning and ``estimation_rms``.
+    """
+    from controllers.identification import oe
+    fs = data["fs"]
+    mm = dict(s.get("motor_model") or {})
+    out = {"motor_models": identify_motor_models(
+        data["steps"], fs, int(mm.get("na", 1)), int(mm.get("nb", 1)),
+        mm.get("nk_candidates", range(1, 11)))}
+    tm = {"nf": 7, "nb": 7, "nk": 1, **(s.get("tool_model") or {})}
+    km = {"nf": 6, "nb": 6, "nk": 1, **(s.get("ref_kin_model") or {})}
+    sq = {"nf": 10, "nb": 10, "nk": 1, **(s.get("kin_model") or {})}
+    prbs = data["prbs"]
+    fit_on = prbs[:-1] if len(prbs) > 1 else prbs
+    tools = {"ref_to_tool": {}, "ref_to_kin": {}, "kin_to_tool": {}}
+    square = data["fast"][0]
+    for ax in range(2):
+        axn = "xy"[ax]
+        for key, yk, orders in (("ref_to_tool", "z", tm), ("ref_to_kin", "zkin", km)):
+            m = oe([d[yk][:, ax] for d in fit_on], [d["r"][:, ax] for d in fit_on],
+                   nb=int(orders["nb"]), nf=int(orders["nf"]), nk=int(orders["nk"]), dt=1 / fs)
+            rec = _pm(m)
+            v = prbs[-1]
+            rec["fit_validation"] = _fit_percent(v[yk][:, ax], m.simulate(v["r"][:, ax]))
+            tools[key][axn] = rec
+        # eq. (6) from the square-like trajectory, as in the paper
+        m = oe(square["z"][:, ax], square["zkin"][:, ax], nb=int(sq["nb"]), nf=int(sq["nf"]),
+               nk=int(sq["nk"]), dt=1 / fs)
+        rec = _pm(m)
+        other = data["fast"][1] if len(data["fast"]) > 1 else square
+        rec["fit_validation"] = _fit_percent(other["z"][:, ax], m.simulate(other["zkin"][:, ax]))
+        tools["kin_to_tool"][axn] = rec
+    out["tool_models"] = tools
+    out.update(tune_estimators(data, out, s))
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# estimation (controllers.estimators): eq. (23) and (25)-(28)
+
+
+def tool_acceleration(acc: np.ndarray) -> np.ndarray:
+    """Tool acceleration in the horizontal xy-plane from the accelerometer x/y
+    channels (eq. (1): gravity has no x/y component; the tilt leak is part of
+    the offset), m/s^2."""
+    from controllers.estimators.accelerometer import acceleration_from_specific_force
+    return acceleration_from_specific_force(acc, gravity=np.zeros(2), rotation=None)
+
+
+def complementary_lowpass_matrix(n: int, fs: float, cutoff_hz: float) -> np.ndarray:
+    """Lifted zero-phase low-pass G of eq. (23) (n, n): the estimator's own
+    filter applied to the unit impulses."""
+    from controllers.ilc.zero_phase import zero_phase_lowpass
+    return zero_phase_lowpass(np.eye(n), fs, cutoff_hz, 2)
+
+
+def estimate(case: str, m: dict, models: dict, fs: float, comp_hz) -> np.ndarray:
+    """Tool-position estimate z_hat (n, 2) of case 2a (eq. (23)) or 2b (eq. (28)), m."""
+    acc = tool_acceleration(m["acc"])
+    if case == "2a":
+        from controllers.estimators.complementary import complementary_filter
+        return complementary_filter(m["zkin"], acc, fs, cutoff_hz=list(comp_hz), order=2,
+                                    remove_mean=True).position
+    if case == "2b":
+        return kalman_estimate(m["zkin"], acc, models, fs)
+    raise ValueError(f"case {case!r} uses no estimate")
+
+
+def tune_estimators(data: dict, models: dict, s: dict) -> dict:
+    """Estimator tuning of section 6 on the nominal 100 mm/s square and the
+    estimation errors of Fig. 10 (RMS over the learning part).
+
+    The complementary cutoffs are the paper's (eq. (24)) unless set; the
+    Kalman filter's R2 is the covariance of the accelerometer residual of
+    the extended model (27) on that run, and r of R1 = r I is the grid value
+    with the least estimation error there ("by inspection" in the paper).
+    """
+    fs = data["fs"]
+    comp_hz = tuple(float(v) for v in s.get("complementary_hz", PAPER["complementary_hz"]))
+    sq = data["fast"][0]
+    L = data["ref_fast"].path.learning
+    acc = tool_acceleration(sq["acc"])
+    from controllers.estimators.complementary import complementary_filter
+    comp = complementary_filter(sq["zkin"], acc, fs, cutoff_hz=list(comp_hz), order=2,
+                                remove_mean=True).position
+    est = {"z": sq["z"], "zkin": sq["zkin"], "comp": comp}
+    out = {"complementary_hz": list(comp_hz)}
+    kal = tune_kalman(sq["zkin"], acc, sq["z"], models, fs, L, s)
+    if kal is not None:
+        out["kalman"] = kal["settings"]
+        est["kalman"] = kal["estimate"]
+    rms = {k: np.sqrt(np.mean((sq["z"][L] - v[L]) ** 2, axis=0)).tolist()
+           for k, v in est.items() if k != "z"}
+    out["estimation_rms"] = rms
+    out["estimates"] = est
+    return out
+
+
+KALMAN_ACC_LAG = 1     # the backward second difference xa(t) is the acceleration at t - Ts
+
+
+def _kalman_axis(models: dict, axis: int, fs: float, r: float, R2: float):
+    import control
+    from controllers.estimators.kalman import extend_with_derivatives, stationary_kalman
+    b, a = _model(models, "kin_to_tool", axis)
+    ext = extend_with_derivatives(control.tf(b, a, dt=1.0 / fs))
+    return stationary_kalman(ext, r=r, R2=np.array([[R2]]), acc_lag=KALMAN_ACC_LAG)
+
+
+def tune_kalman(zkin, acc, z, models, fs, learning, s):
+    """Stationary Kalman filter of eq. (25)-(28), one per axis on the diagonal of
+    model (6): R2 from the accelerometer residual of the open-loop extended
+    model (27) on the nominal square, r of R1 = r I by least estimation error
+    over ``kalman_r_grid`` on that run (the paper: "by inspection").
+
+    Returns
+    -------
+    dict or None
+        ``settings`` (r, R2 per axis: JSON-able) and ``estimate`` (n, 2), m.
+    """
+    import control
+    from controllers.estimators.kalman import (accelerometer_residual_covariance,
+                                               extend_with_derivatives)
+    grid = [float(v) for v in s.get("kalman_r_grid", np.logspace(-16, -6, 21))]
+    ya = acc - acc.mean(axis=0)             # at rest at both ends: the mean is the offset
+    est = np.empty_like(zkin)
+    settings = {"r": [], "R2": [], "acc_lag": KALMAN_ACC_LAG, "grid": grid, "rms": []}
+    for ax in range(2):
+        b, a = _model(models, "kin_to_tool", ax)
+        ext = extend_with_derivatives(control.tf(b, a, dt=1.0 / fs))
+        R2 = float(accelerometer_residual_covariance(ext, zkin[:, ax], ya[:, ax],
+                                                     acc_lag=KALMAN_ACC_LAG)[0, 0])
+        best = None
+        rms = []
+        for r in grid:
+            try:
+                kf = _kalman_axis(models, ax, fs, r, R2)
+            except (np.linalg.LinAlgError, ValueError):
+                rms.append(None)
+                continue
+            zh = kf.estimate(zkin[:, ax], ya[:, ax])
+            e = float(np.sqrt(np.mean((z[learning, ax] - zh[learning]) ** 2)))
+            rms.append(e)
+            if best is None or e < best[0]:
+                best = (e, r, zh)
+        if best is None:
+            raise ValueError(f"gantry_properties: no Kalman gain found for {'xy'[ax]} "
+                             f"on the r grid {grid}")
+        settings["r"].append(best[1])
+        settings["R2"].append(R2)
+        settings["rms"].append(rms)
+        est[:, ax] = best[2]
+    return {"settings": settings, "estimate": est}
+
+
+def kalman_estimate(zkin, acc, models, fs):
+    """Tool position from the Kalman filters tuned in the properties stage (eq. (28)), m."""
+    k = models.get("kalman")
+    if k is None:
+        raise ValueError("gantry study: no Kalman tuning in the properties stage outputs")
+    ya = acc - acc.mean(axis=0)
+    return np.column_stack([_kalman_axis(models, ax, fs, k["r"][ax], k["R2"][ax])
+                            .estimate(zkin[:, ax], ya[:, ax]) for ax in range(2)])
+
+
+def kalman_pulse_responses(models, axis, n, fs):
+    """Pulse responses (n,) of the Kalman estimate from its input z_kin and from
+    the accelerometer, by running the filter on shifted unit impulses (the
+    estimator is LTI from rest; the record-mean removal is left out)."""
+    k = models["kalman"]
+    kf = _kalman_axis(models, axis, fs, k["r"][axis], k["R2"][axis])
+    t0 = 8
+    imp = np.zeros(n + t0)
+    imp[t0] = 1.0
+    zero = np.zeros(n + t0)
+    return kf.estimate(imp, zero)[t0:], kf.estimate(zero, imp)[t0:]
+
+
+# ---------------------------------------------------------------------------------------
+# ILC design and analysis: the Q filter of cases 2-3 and G = F_u + F_y T_uy of each case
 
 
 def robust_qbar(G_w: np.ndarray, w: np.ndarray, *, gamma: float, delta: int, fs: float,
@@ -399,10 +681,6 @@ def robust_qbar(G_w: np.ndarray, w: np.ndarray, *, gamma: float, delta: int, fs:
         k *= 0.85
     raise ValueError(f"robust_qbar: no Q with sup |Q||1 - LG| < 1 found down to kappa = {k:.3g}; "
                      f"the model G is not learnable with L = {gamma} q^{delta}")
-
-
-# ---------------------------------------------------------------------------------------
-# the system G = F_u + F_y T_uy of each case (eq. (10), (13)-(17)), lifted and in frequency
 
 
 def _ba(model: dict):
@@ -535,7 +813,8 @@ class GantryIlc:
         s = dict(settings or {})
         self.case = str(s.get("case", "")).lower()
         if self.case not in CASES:
-            raise ValueError(f"gantry_ilc.case: must be one of {', '.join(CASES)}, got {s.get('case')!r}")
+            raise ValueError(f"gantry_ilc.case: must be one of {', '.join(CASES)}, "
+                             f"got {s.get('case')!r}")
         self.ctx = context
         self.fs = context.source_rate("command")
         self.ref = make_reference(context.scenario, s.get("path"), self.fs)
@@ -713,13 +992,6 @@ def properties_stage(ctx) -> dict:
     return out
 
 
-def impulse_resonances(scenario) -> dict:
-    """Section 4.2 impulse test on the scenario's mechanism (braked motors), Hz."""
-    from plants.gantry_tau.impulse import impulse_test
-    p = gantry_params(scenario)
-    return {ax: impulse_test(ax, p).frequency for ax in ("x", "y")}
-
-
 def _save_property_data(path: Path, data: dict, out: dict) -> None:
     """The experiment signals as ``properties_data.npz`` (SI, opens with numpy alone)."""
     arrays = {"fs": np.array(data["fs"])}
@@ -879,175 +1151,6 @@ def property_figures(path: Path, data: dict, out: dict) -> list[Path]:
     return files
 
 
-# ---------------------------------------------------------------------------------------
-# identification and estimation (controllers.identification, controllers.estimators)
-
-
-def _pm(m) -> dict:
-    """A PolynomialModel as JSON-able lfilter coefficients (powers of q^-1)."""
-    b, a = m.ba()
-    return {"b": b.tolist(), "a": a.tolist(), "nk": int(m.nk), "nb": int(m.b.size),
-            "na": int(m.a.size - 1), "structure": m.structure,
-            "residual_rms": float(m.residual_rms)}
-
-
-def _fit_percent(y, y_model) -> float:
-    """Normalised fit 100 (1 - |y - y_m| / |y - mean y|), % (System Identification Toolbox)."""
-    y = np.asarray(y, float)
-    return float(100.0 * (1.0 - np.linalg.norm(y - y_model) / np.linalg.norm(y - y.mean())))
-
-
-def identify_motor_models(steps: list, fs: float, na: int = 1, nb: int = 1,
-                          nk_candidates=range(1, 11)) -> list:
-    """ARX motor models (eq. (3)) from the step experiments of section 4.1.
-
-    Each experiment steps up and back down; the up and down halves are
-    separate records. All records except the down step of the middle
-    amplitude (1.5 mm) identify; that one validates, as in Fig. 8.
-
-    Parameters
-    ----------
-    steps : list of dict
-        Step experiments (``q_cmd``, ``q``: (n, 2), rad).
-    fs : float
-        Sample rate, Hz.
-    na, nb : int
-        ARX orders (paper: 1, 1).
-    nk_candidates : iterable of int
-        Delays tried; the least residual wins (paper: nk = 5).
-
-    Returns
-    -------
-    list of dict
-        Per motor: ``b``, ``a`` (lfilter, powers of q^-1), ``nk``, ``fit_validation`` (%).
-    """
-    from controllers.identification import select_delay
-    out = []
-    mid = len(steps) // 2
-    for i in range(2):
-        ident, val = [], None
-        for j, d in enumerate(steps):
-            u, y = d["q_cmd"][:, i], d["q"][:, i]
-            half = len(u) // 2
-            ident.append((y[:half], u[:half]))
-            if j == mid:
-                val = (y[half:], u[half:])
-            else:
-                ident.append((y[half:], u[half:]))
-        m = select_delay([y for y, _ in ident], [u for _, u in ident], na=na, nb=nb,
-                         nk_candidates=list(nk_candidates), dt=1.0 / fs)
-        rec = _pm(m)
-        if val is not None:
-            # validate on deviations from the level before the down step
-            y0, u0 = val[0][0], val[1][0]
-            rec["fit_validation"] = _fit_percent(val[0] - y0, m.simulate(val[1] - u0))
-        rec["pole"] = float(-m.a[1]) if m.a.size == 2 else None
-        rec["static_gain"] = float(m.static_gain)
-        out.append(rec)
-    return out
-
-
-def identify(data: dict, s: dict) -> dict:
-    """Models of sections 4.1-4.2 and the estimator tuning of section 6.
-
-    Returns
-    -------
-    dict
-        ``motor_models`` (eq. (3)), ``tool_models`` with ``ref_to_tool`` (role
-        of (5)), ``ref_to_kin`` (role of (4)) and ``kin_to_tool`` (role of (6)),
-        per axis; ``kalman`` tuning and ``estimation_rms``.
-    """
-    from controllers.identification import oe
-    fs = data["fs"]
-    mm = dict(s.get("motor_model") or {})
-    out = {"motor_models": identify_motor_models(
-        data["steps"], fs, int(mm.get("na", 1)), int(mm.get("nb", 1)),
-        mm.get("nk_candidates", range(1, 11)))}
-    tm = {"nf": 7, "nb": 7, "nk": 1, **(s.get("tool_model") or {})}
-    km = {"nf": 6, "nb": 6, "nk": 1, **(s.get("ref_kin_model") or {})}
-    sq = {"nf": 10, "nb": 10, "nk": 1, **(s.get("kin_model") or {})}
-    prbs = data["prbs"]
-    fit_on = prbs[:-1] if len(prbs) > 1 else prbs
-    tools = {"ref_to_tool": {}, "ref_to_kin": {}, "kin_to_tool": {}}
-    square = data["fast"][0]
-    for ax in range(2):
-        axn = "xy"[ax]
-        for key, yk, orders in (("ref_to_tool", "z", tm), ("ref_to_kin", "zkin", km)):
-            m = oe([d[yk][:, ax] for d in fit_on], [d["r"][:, ax] for d in fit_on],
-                   nb=int(orders["nb"]), nf=int(orders["nf"]), nk=int(orders["nk"]), dt=1 / fs)
-            rec = _pm(m)
-            v = prbs[-1]
-            rec["fit_validation"] = _fit_percent(v[yk][:, ax], m.simulate(v["r"][:, ax]))
-            tools[key][axn] = rec
-        # eq. (6) from the square-like trajectory, as in the paper
-        m = oe(square["z"][:, ax], square["zkin"][:, ax], nb=int(sq["nb"]), nf=int(sq["nf"]),
-               nk=int(sq["nk"]), dt=1 / fs)
-        rec = _pm(m)
-        other = data["fast"][1] if len(data["fast"]) > 1 else square
-        rec["fit_validation"] = _fit_percent(other["z"][:, ax], m.simulate(other["zkin"][:, ax]))
-        tools["kin_to_tool"][axn] = rec
-    out["tool_models"] = tools
-    out.update(tune_estimators(data, out, s))
-    return out
-
-
-def tool_acceleration(acc: np.ndarray) -> np.ndarray:
-    """Tool acceleration in the horizontal xy-plane from the accelerometer x/y
-    channels (eq. (1): gravity has no x/y component; the tilt leak is part of
-    the offset), m/s^2."""
-    from controllers.estimators.accelerometer import acceleration_from_specific_force
-    return acceleration_from_specific_force(acc, gravity=np.zeros(2), rotation=None)
-
-
-def complementary_lowpass_matrix(n: int, fs: float, cutoff_hz: float) -> np.ndarray:
-    """Lifted zero-phase low-pass G of eq. (23) (n, n): the estimator's own
-    filter applied to the unit impulses."""
-    from controllers.ilc.zero_phase import zero_phase_lowpass
-    return zero_phase_lowpass(np.eye(n), fs, cutoff_hz, 2)
-
-
-def estimate(case: str, m: dict, models: dict, fs: float, comp_hz) -> np.ndarray:
-    """Tool-position estimate z_hat (n, 2) of case 2a (eq. (23)) or 2b (eq. (28)), m."""
-    acc = tool_acceleration(m["acc"])
-    if case == "2a":
-        from controllers.estimators.complementary import complementary_filter
-        return complementary_filter(m["zkin"], acc, fs, cutoff_hz=list(comp_hz), order=2,
-                                    remove_mean=True).position
-    if case == "2b":
-        return kalman_estimate(m["zkin"], acc, models, fs)
-    raise ValueError(f"case {case!r} uses no estimate")
-
-
-def tune_estimators(data: dict, models: dict, s: dict) -> dict:
-    """Estimator tuning of section 6 on the nominal 100 mm/s square and the
-    estimation errors of Fig. 10 (RMS over the learning part).
-
-    The complementary cutoffs are the paper's (eq. (24)) unless set; the
-    Kalman filter's R2 is the covariance of the accelerometer residual of
-    the extended model (27) on that run, and r of R1 = r I is the grid value
-    with the least estimation error there ("by inspection" in the paper).
-    """
-    fs = data["fs"]
-    comp_hz = tuple(float(v) for v in s.get("complementary_hz", PAPER["complementary_hz"]))
-    sq = data["fast"][0]
-    L = data["ref_fast"].path.learning
-    acc = tool_acceleration(sq["acc"])
-    from controllers.estimators.complementary import complementary_filter
-    comp = complementary_filter(sq["zkin"], acc, fs, cutoff_hz=list(comp_hz), order=2,
-                                remove_mean=True).position
-    est = {"z": sq["z"], "zkin": sq["zkin"], "comp": comp}
-    out = {"complementary_hz": list(comp_hz)}
-    kal = tune_kalman(sq["zkin"], acc, sq["z"], models, fs, L, s)
-    if kal is not None:
-        out["kalman"] = kal["settings"]
-        est["kalman"] = kal["estimate"]
-    rms = {k: np.sqrt(np.mean((sq["z"][L] - v[L]) ** 2, axis=0)).tolist()
-           for k, v in est.items() if k != "z"}
-    out["estimation_rms"] = rms
-    out["estimates"] = est
-    return out
-
-
 def read_case(run_dir) -> dict:
     """One case's run directory as arrays: per-trial measures (31), its settings,
     and the nominal (trial 0) and last trial's signals."""
@@ -1120,6 +1223,32 @@ def case_figures(run_dir, summary, out_dir) -> list:
         files.append(out_dir / f"case{case}_toolpath.png")
         fig.savefig(files[-1], dpi=120)
         plt.close(fig)
+        # Fig. 13 / 14: errors over time, nominal vs last iteration
+        fs = float(c["meta"]["fs"])
+        rho = c["kin"].rho
+        t = np.arange(len(c["r"])) / fs
+        fig, axs = plt.subplots(2, 2, figsize=(10, 5), sharex=True)
+        for i in range(2):
+            for key, style, label in (("first", "k-", "nominal (29)/(30)"),
+                                      ("last", "r-", f"iteration {c['last']['index']}")):
+                d = c[key]
+                axs[0, i].plot(t, 1e3 * rho * (c["ry"][:, i] - d["q"][:, i]), style, lw=0.8,
+                               label=label)
+                axs[1, i].plot(t, 1e3 * (c["r"][:, i] - d["z"][:, i]), style, lw=0.8)
+            axs[0, i].set_title(f"motor {i + 1} (divided by the gear ratio)", fontsize=9)
+            axs[1, i].set_title(f"tool {'xy'[i]}", fontsize=9)
+            for a in axs[:, i]:
+                a.axvspan(t[L.start], t[L.stop - 1], color="0.9", zorder=0)
+                a.set_ylabel("error [mm]")
+                a.grid(alpha=0.3)
+            axs[1, i].set_xlabel("time [s]")
+        axs[0, 0].legend(fontsize=7)
+        fig.suptitle(f"{CASE_TITLE[case]}: errors over time, learning part shaded "
+                     f"(Fig. 13 / 14 analogue)", fontsize=10)
+        fig.tight_layout()
+        files.append(out_dir / f"case{case}_errors.png")
+        fig.savefig(files[-1], dpi=120)
+        plt.close(fig)
     return files
 
 
@@ -1133,7 +1262,21 @@ REPORT_KEYS = {"cases": "case -> stage name of its campaign (default case1, case
 
 
 def table1(cases: dict, first: int = 5, last: int = 10) -> dict:
-    """Mean of the tool-side measure (31) over iterations first..last per case and axis, %."""
+    """Mean of the tool-side measure (31) over iterations first..last per case and axis, %.
+
+    Parameters
+    ----------
+    cases : dict
+        Case -> ``{"tool": (n_trials, 2) array}`` of measure (31), %, trial 0 nominal.
+    first, last : int
+        Iterations averaged (Table 1 of the paper: 5 to 10).
+
+    Examples
+    --------
+    >>> tool = np.column_stack([np.linspace(100, 10, 11), np.full(11, 20.0)])
+    >>> table1({"1": {"tool": tool}})["1"]["x"]       # mean of 55, 46, ..., 10
+    32.5
+    """
     out = {}
     for case, c in cases.items():
         tool = c["tool"]
@@ -1302,10 +1445,80 @@ def _report_md(cases, tab, analysis, props, prop_plots, figs, walls, base: Path)
             f"{len(mot) - 1}: {_fmt(mot[-1, 0])} % / {_fmt(mot[-1, 1])} % "
             f"(paper: about 2 % after five iterations).\n")
     add(_agreement(cases, tab))
+    add(_explanations(cases, props, base.parent))
     for key in ["fig22"] + [c for c in CASES if c in figs]:
         for p in figs.get(key, []):
             add(f"![{Path(p).stem}]({_rel(p, base)})\n")
     return "\n".join(L) + "\n"
+
+
+def _explanations(cases, props, root: Path) -> str:
+    """Measured reasons for the differences: how much of the nominal tool error the
+    motor side cannot see, the non-repeatable part, and what the Kalman filter uses."""
+    out = ["## Why the numbers differ from the paper (measured on this run)\n"]
+    c1 = cases.get("1")
+    mm = props.get("motor_models") or []
+    pole_text = (", identified pole " + " / ".join(f"{m['pole']:.4f}" for m in mm)) if mm else ""
+    if c1 is not None and "first" in c1:
+        L = slice(*c1["meta"]["learning"])
+        d = c1["first"]
+        e_tool = np.linalg.norm(c1["r"][L] - d["z"][L], axis=0)
+        e_defl = np.linalg.norm(d["zkin"][L] - d["z"][L], axis=0)
+        share = 100 * e_defl / e_tool
+        out.append(
+            f"* The part of the nominal tool error that the motor side cannot see, "
+            f"|z - z_kin| / |r - z| on the learning part, is {share[0]:.1f} % in x and "
+            f"{share[1]:.1f} % in y. With the motor error learned away this is roughly the "
+            f"floor of case 1 on the tool side. In the simulation the nominal error is mostly "
+            f"motor lag (the slow cascade loop{pole_text} and its delay), which ILC removes "
+            f"in both directions; the deflection of the 11.5 Hz y-mode is a smaller share. "
+            f"On the real robot the y share was larger (the paper's case 1 leaves 36.1 % in "
+            f"y): this two-mode model has no kinematic errors (140 um on the prototype), no "
+            f"x-y cross-coupling and no modes besides the two designed ones.")
+        e_mot = c1["ry"][L] - d["q"][L]
+        spec = np.abs(np.fft.rfft(e_mot - e_mot.mean(axis=0), axis=0)) ** 2
+        f = np.fft.rfftfreq(len(e_mot), 1.0 / float(c1["meta"]["fs"]))
+        hi = 100 * np.sqrt(spec[f > 10.0].sum(axis=0) / spec.sum(axis=0))
+        out.append(
+            f"* The case-1 Q filter (10 Hz Butterworth, forward-backward) does not learn above "
+            f"10 Hz: {hi[0]:.1f} % / {hi[1]:.1f} % of the nominal motor error norm (motors "
+            f"1 / 2) lies there, part of the motor-side floor of case 1.")
+    npz = root / "properties" / "properties_data.npz"
+    if npz.is_file():
+        with np.load(npz) as f:
+            ks = sorted(k for k in f.files if k.startswith("fast") and k.endswith("/q"))
+            if len(ks) > 1:
+                lo, hi = f["ref_fast/learning"]
+                ry = f["ref_fast/ry"]
+                q1 = f[ks[0]]
+                diffs = [np.sqrt(np.mean((q1[lo:hi] - f[k][lo:hi]) ** 2)) for k in ks[1:]]
+                nom = np.sqrt(np.mean((ry[lo:hi] - q1[lo:hi]) ** 2))
+                out.append(
+                    f"* Non-repeatable part (Fig. 7): identical runs differ by "
+                    f"{100 * np.mean(diffs) / nom:.1f} % of the nominal motor error (RMS, "
+                    f"learning part), from the trial-to-trial friction (5 % spread, stiction) "
+                    f"and sensor noise; ILC cannot remove it, which bounds the motor-side "
+                    f"measure (31) from below (paper: about 2 %).")
+    kal = props.get("kalman")
+    est = props.get("estimation_rms")
+    if kal and est:
+        at_min = all(r <= min(kal["grid"]) * 1.0001 for r in kal["r"])
+        out.append(
+            f"* Estimation (Fig. 10): RMS error kinematics {1e6 * est['zkin'][0]:.0f} / "
+            f"{1e6 * est['zkin'][1]:.0f} um, complementary {1e6 * est['comp'][0]:.0f} / "
+            f"{1e6 * est['comp'][1]:.0f} um, Kalman {1e6 * est['kalman'][0]:.1f} / "
+            f"{1e6 * est['kalman'][1]:.1f} um (x / y). "
+            + ("The chosen process noise r is the smallest of the grid for both axes: the "
+               "filter trusts model (6) and hardly uses the accelerometer. The simulated "
+               "tool motion is a linear function of the motor motion (the structure is "
+               "driven only through the carts), so a model identified on one run predicts "
+               "it on the next to a micrometre; the real robot's model (6) was far from "
+               "that, so its Kalman filter was only slightly better than complementary "
+               "filtering. This is why case 2B lands on case 3 here."
+               if at_min else
+               "The filter uses both model (6) and the accelerometer (r inside the grid)."))
+    out.append("")
+    return "\n".join(out)
 
 
 def _agreement(cases, tab) -> str:
@@ -1345,83 +1558,3 @@ def _agreement(cases, tab) -> str:
                     f"y {tab['3']['y']:.1f} %; best estimate-based value {best:.1f} %).")
     out.append("")
     return "\n".join(out)
-
-
-KALMAN_ACC_LAG = 1     # the backward second difference xa(t) is the acceleration at t - Ts
-
-
-def _kalman_axis(models: dict, axis: int, fs: float, r: float, R2: float):
-    import control
-    from controllers.estimators.kalman import extend_with_derivatives, stationary_kalman
-    b, a = _model(models, "kin_to_tool", axis)
-    ext = extend_with_derivatives(control.tf(b, a, dt=1.0 / fs))
-    return stationary_kalman(ext, r=r, R2=np.array([[R2]]), acc_lag=KALMAN_ACC_LAG)
-
-
-def tune_kalman(zkin, acc, z, models, fs, learning, s):
-    """Stationary Kalman filter of eq. (25)-(28), one per axis on the diagonal of
-    model (6): R2 from the accelerometer residual of the open-loop extended
-    model (27) on the nominal square, r of R1 = r I by least estimation error
-    over ``kalman_r_grid`` on that run (the paper: "by inspection").
-
-    Returns
-    -------
-    dict or None
-        ``settings`` (r, R2 per axis: JSON-able) and ``estimate`` (n, 2), m.
-    """
-    import control
-    from controllers.estimators.kalman import (accelerometer_residual_covariance,
-                                               extend_with_derivatives)
-    grid = [float(v) for v in s.get("kalman_r_grid", np.logspace(-16, -6, 21))]
-    ya = acc - acc.mean(axis=0)             # at rest at both ends: the mean is the offset
-    est = np.empty_like(zkin)
-    settings = {"r": [], "R2": [], "acc_lag": KALMAN_ACC_LAG, "grid": grid, "rms": []}
-    for ax in range(2):
-        b, a = _model(models, "kin_to_tool", ax)
-        ext = extend_with_derivatives(control.tf(b, a, dt=1.0 / fs))
-        R2 = float(accelerometer_residual_covariance(ext, zkin[:, ax], ya[:, ax],
-                                                     acc_lag=KALMAN_ACC_LAG)[0, 0])
-        best = None
-        rms = []
-        for r in grid:
-            try:
-                kf = _kalman_axis(models, ax, fs, r, R2)
-            except (np.linalg.LinAlgError, ValueError):
-                rms.append(None)
-                continue
-            zh = kf.estimate(zkin[:, ax], ya[:, ax])
-            e = float(np.sqrt(np.mean((z[learning, ax] - zh[learning]) ** 2)))
-            rms.append(e)
-            if best is None or e < best[0]:
-                best = (e, r, zh)
-        if best is None:
-            raise ValueError(f"gantry_properties: no Kalman gain found for {'xy'[ax]} "
-                             f"on the r grid {grid}")
-        settings["r"].append(best[1])
-        settings["R2"].append(R2)
-        settings["rms"].append(rms)
-        est[:, ax] = best[2]
-    return {"settings": settings, "estimate": est}
-
-
-def kalman_estimate(zkin, acc, models, fs):
-    """Tool position from the Kalman filters tuned in the properties stage (eq. (28)), m."""
-    k = models.get("kalman")
-    if k is None:
-        raise ValueError("gantry study: no Kalman tuning in the properties stage outputs")
-    ya = acc - acc.mean(axis=0)
-    return np.column_stack([_kalman_axis(models, ax, fs, k["r"][ax], k["R2"][ax])
-                            .estimate(zkin[:, ax], ya[:, ax]) for ax in range(2)])
-
-
-def kalman_pulse_responses(models, axis, n, fs):
-    """Pulse responses (n,) of the Kalman estimate from its input z_kin and from
-    the accelerometer, by running the filter on shifted unit impulses (the
-    estimator is LTI from rest; the record-mean removal is left out)."""
-    k = models["kalman"]
-    kf = _kalman_axis(models, axis, fs, k["r"][axis], k["R2"][axis])
-    t0 = 8
-    imp = np.zeros(n + t0)
-    imp[t0] = 1.0
-    zero = np.zeros(n + t0)
-    return kf.estimate(imp, zero)[t0:], kf.estimate(zero, imp)[t0:]
