@@ -25,7 +25,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import linalg, optimize, signal
+from scipy import optimize, signal
 
 from controllers.ilc.zero_phase import zero_phase_lowpass
 
@@ -89,26 +89,44 @@ class SopdtFit:
         return (self.a2, self.a1, self.a0, self.T)
 
 
+def _expm2(A: np.ndarray, t: float) -> np.ndarray:
+    """exp(A t) of a 2x2 matrix in closed form (Putzer).
+
+    ``A = s I + M`` with ``M^2 = q^2 I``, ``s = tr(A)/2``, ``q^2 = s^2 - det A``:
+    ``exp(A t) = e^{st} ((cosh qt - s sinh(qt)/q) I + sinh(qt)/q A)``. Closed
+    form rather than ``scipy.linalg.expm``: this runs thousands of times per
+    fit, and expm's BLAS calls are slow when other processes load the cores.
+    """
+    s = 0.5 * (A[0, 0] + A[1, 1])
+    q = np.sqrt(complex(s * s - (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])))
+    qt = q * t
+    if abs(qt) < 1e-5:
+        ch, sh_q = 1.0 + qt * qt / 2.0, t * (1.0 + qt * qt / 6.0)
+    else:
+        ch, sh_q = np.cosh(qt), np.sinh(qt) / q
+    E = np.exp(s * t) * ((ch - s * sh_q) * np.eye(2) + sh_q * A)
+    return E.real
+
+
 def _discretize(a2: float, a1: float, a0: float, T: float, h: float):
     """Exact discretization of eq. (2) for a ZOH input delayed by T = d*h + tau.
 
-    ``x[k+1] = Phi x[k] + G0 u[k-d] + G1 u[k-d-1]``, x = (theta, theta').
+    ``x[k+1] = Phi x[k] + G0 u[k-d] + G1 u[k-d-1]``, x = (theta, theta'):
+    over one sample the input is ``u[k-d-1]`` for the first tau and
+    ``u[k-d]`` for the remaining h - tau.
     """
     A = np.array([[0.0, 1.0], [-a0 / a2, -a1 / a2]])
     B = np.array([0.0, 1.0 / a2])
     d = int(np.floor(T / h + 1e-12))
-    tau = T - d * h
-    M = np.zeros((3, 3))
-    M[:2, :2], M[:2, 2] = A, B
+    tau = min(max(T - d * h, 0.0), h)
+    Ainv_B = np.linalg.solve(A, B)  # det A = a0/a2 > 0
 
-    def phi_gamma(t):
-        E = linalg.expm(M * t)
-        return E[:2, :2], E[:2, 2]
+    def gamma(t):  # integral_0^t exp(A s) ds B = A^-1 (exp(A t) - I) B
+        return _expm2(A, t) @ Ainv_B - Ainv_B
 
-    Phi, _ = phi_gamma(h)
-    Ph_rest, G0 = phi_gamma(h - tau)
-    _, Gtau = phi_gamma(tau)
-    G1 = Ph_rest @ Gtau
+    Phi = _expm2(A, h)
+    G0 = gamma(h - tau)
+    G1 = _expm2(A, h - tau) @ gamma(tau)
     return Phi, G0, G1, d
 
 
@@ -153,11 +171,13 @@ def simulate_sopdt(theta_c: np.ndarray, fs: float, *, a2: float, a1: float, a0: 
     du = u - u[0]
     # w[k] = du[k-d]; state input is G0 w[k] + G1 w[k-1].
     w = np.concatenate([np.zeros(d), du])[: du.size]
-    C = np.array([[1.0, 0.0]])
-    num0, den = signal.ss2tf(Phi, G0[:, None], C, np.zeros((1, 1)))
-    num1, _ = signal.ss2tf(Phi, G1[:, None], C, np.zeros((1, 1)))
-    # G1 acts one sample later: multiply by z^-1.
-    num = np.concatenate([num0[0], [0.0]]) + np.concatenate([[0.0], num1[0]])
+    # theta = C adj(zI - Phi) (G0 + G1 z^-1) / det(zI - Phi), C = (1 0), in powers of z^-1
+    den = np.array([1.0, -(Phi[0, 0] + Phi[1, 1]), Phi[0, 0] * Phi[1, 1] - Phi[0, 1] * Phi[1, 0]])
+
+    def num_of(g):
+        return np.array([0.0, g[0], Phi[0, 1] * g[1] - Phi[1, 1] * g[0]])
+
+    num = np.concatenate([num_of(G0), [0.0]]) + np.concatenate([[0.0], num_of(G1)])
     y = signal.lfilter(num, den, w)
     return u[0] / a0 + y
 
@@ -256,14 +276,23 @@ def fit_sopdt(theta_c: np.ndarray, theta: np.ndarray, fs: float, *, max_delay_s:
         c = p[4] if fit_offset else 0.0
         with np.errstate(all="ignore"):
             try:
-                sim = simulate_sopdt(u, fs, a2=np.exp(p[0]), a1=np.exp(p[1]), a0=np.exp(p[2]), T=p[3], offset=c)
+                sim = simulate_sopdt(u, fs, a2=np.exp(p[0]), a1=np.exp(p[1]), a0=np.exp(p[2]), T=to_T(p[3]),
+                                     offset=c)
             except (np.linalg.LinAlgError, ValueError):
                 return bad
             r = (y[k0:] - sim[k0:]) / scale_y
         return r if np.all(np.abs(r) < 1e3) else bad
 
-    lb = [-np.inf, -np.inf, -np.inf, 0.0] + ([-np.inf] if fit_offset else [])
-    ub = [np.inf, np.inf, np.inf, max_delay_s + 1e-12] + ([np.inf] if fit_offset else [])
+    # T = max_delay * (1 + sin p) / 2 keeps 0 <= T <= max_delay without bounds,
+    # so MINPACK's Levenberg-Marquardt can be used (no BLAS threads, fast on a
+    # busy machine); starts are kept off the flat ends of the map.
+    def to_T(q):
+        return max_delay_s * (1.0 + np.sin(q)) / 2.0
+
+    def from_T(T):
+        frac = np.clip(T / max_delay_s, 0.02, 0.98) if max_delay_s > 0 else 0.5
+        return float(np.arcsin(2.0 * frac - 1.0))
+
     # The output-error cost has local minima along T (delay trades against
     # lag when the excitation is slow), so start once per delay on the grid.
     # Non-physical equation-error estimates (noise in the regressors) borrow
@@ -279,20 +308,20 @@ def fit_sopdt(theta_c: np.ndarray, theta: np.ndarray, fs: float, *, max_delay_s:
     for _, (a2, a1, a0, T0, c0) in candidates:
         if not (a2 > 0 and a1 > 0 and a0 > 0):
             a2, a1, a0, _, c0 = fallback
-        p0 = [np.log(a2), np.log(a1), np.log(a0), T0] + ([c0] if fit_offset else [])
-        sol = optimize.least_squares(residual, p0, bounds=(lb, ub), x_scale="jac", diff_step=1e-6,
-                                     xtol=1e-6, ftol=1e-6, gtol=1e-8, max_nfev=15)
+        p0 = [np.log(a2), np.log(a1), np.log(a0), from_T(T0)] + ([c0] if fit_offset else [])
+        sol = optimize.least_squares(residual, p0, method="lm", x_scale="jac", diff_step=1e-6,
+                                     xtol=1e-6, ftol=1e-6, gtol=1e-8, max_nfev=15 * (len(p0) + 1))
         if best is None or sol.cost < best[0].cost:
             best = (sol, (a2, a1, a0, T0, c0))
     coarse, init = best
-    sol = optimize.least_squares(residual, coarse.x, bounds=(lb, ub), x_scale="jac", diff_step=1e-6,
-                                 xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=200)
+    sol = optimize.least_squares(residual, coarse.x, method="lm", x_scale="jac", diff_step=1e-6,
+                                 xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=200 * (len(coarse.x) + 1))
     p = sol.x
     r = sol.fun * scale_y
     yk = y[k0:]
     fitp = 100.0 * (1.0 - np.linalg.norm(r) / max(np.linalg.norm(yk - yk.mean()), 1e-300))
     return SopdtFit(a2=float(np.exp(p[0])), a1=float(np.exp(p[1])), a0=float(np.exp(p[2])),
-                    T=float(p[3]), offset=float(p[4]) if fit_offset else 0.0,
+                    T=float(to_T(p[3])), offset=float(p[4]) if fit_offset else 0.0,
                     residual_rms=float(np.sqrt(np.mean(r ** 2))), fit_percent=float(fitp),
                     initial=init)
 
