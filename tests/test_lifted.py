@@ -49,9 +49,19 @@ def test_sigma_matches_paper_eq33(i, q10):
     n = 625 + 2 * 100  # learning part 1.6-4.1 s at 250 Hz plus two weighting vectors
     f = QLFilter(gamma=0.9, delta=5, b=b, a=a, weights=lead_weighting(n, s=0, e=0, r=100, alpha=0.95))
     Q, L = f.matrices()
-    c = convergence(iteration_matrix(Q, L, Tuy=toeplitz_matrix(motor(*MOTORS[i]), n), Fu=0.0, Fy=1.0))
-    assert c.max_singular_value == pytest.approx(PAPER_SIGMA[i], abs=0.006)
-    assert c.spectral_radius < c.max_singular_value and c.stable and c.monotone
+    M = iteration_matrix(Q, L, Tuy=toeplitz_matrix(motor(*MOTORS[i]), n), Fu=0.0, Fy=1.0)
+    assert max_singular_value(M) == pytest.approx(PAPER_SIGMA[i], abs=0.006)
+
+
+def test_spectral_radius_below_sigma_and_dense_svd_agrees(q10):
+    b, a = q10
+    n = 300  # a dense eigenvalue problem; (16) <= (17) holds for any N
+    f = QLFilter(gamma=0.9, delta=5, b=b, a=a, weights=lead_weighting(n, s=0, e=0, r=100, alpha=0.95))
+    Q, L = f.matrices()
+    M = iteration_matrix(Q, L, Tuy=toeplitz_matrix(motor(*MOTORS[0]), n), Fu=0.0, Fy=1.0)
+    c = convergence(M)
+    assert 0.5 < c.spectral_radius < c.max_singular_value < 1 and c.stable and c.monotone
+    assert c.max_singular_value == pytest.approx(np.linalg.svd(M, compute_uv=False)[0], rel=1e-9)
 
 
 def resonant_plant():
