@@ -43,7 +43,7 @@ DP_LAM = 2e4        # laminar transition drop of the orifice law, Pa
 O_LEAK = 0.005      # null leakage opening, 1
 F_VALVE, ZETA_VALVE = 80.0, 0.7   # spool natural frequency (Hz) and damping (1)
 STEP = 1e-3         # communication step of the 1 kHz lower level (sec. III-B), s
-RK4_REACH = 1.5     # |lambda| h kept on the fastest mode (RK4 is stable to ~2.8)
+RK4_REACH = 2.0     # |lambda| h kept on the fastest mode (RK4 is stable to ~2.8)
 PI = math.pi
 
 
