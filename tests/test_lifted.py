@@ -117,3 +117,19 @@ def test_ilc_iterations_contract_at_most_by_sigma(q10):
     ratios = np.array(dist[1:]) / np.array(dist[:-1])
     assert np.all(ratios <= sigma + 1e-9)
     assert ratios[-1] > 0.5 * sigma  # and it is not trivially faster
+
+
+def test_operator_matrix_of_the_complementary_filter_is_exact():
+    """The zero-phase estimate (23) is linear but not Toeplitz: its lifted matrix, built column by column."""
+    from controllers.estimators import complementary_fuse
+    from controllers.ilc.lifted import operator_matrix
+    n = 200
+    Fkin = operator_matrix(lambda x: complementary_fuse(x, np.zeros(n), FS, cutoff_hz=2.625, order=2)[0], n)
+    x = np.random.default_rng(2).standard_normal(n)
+    np.testing.assert_allclose(Fkin @ x, complementary_fuse(x, np.zeros(n), FS, cutoff_hz=2.625, order=2)[0],
+                               atol=1e-12)
+    # the filtfilt end padding makes it differ from Qbar^T Qbar near the ends only
+    b, a = butterworth_ba(FS, 2.625, 2)
+    from controllers.ilc.ql import forward_backward_matrix
+    diff = np.abs(Fkin - forward_backward_matrix(n, b, a))
+    assert diff[80:120, 80:120].max() < 1e-3 * np.abs(Fkin).max() < diff.max()

@@ -111,6 +111,38 @@ def toeplitz_matrix(system, n: int) -> np.ndarray:
     return linalg.toeplitz(h, np.zeros(n))
 
 
+def operator_matrix(func, n: int) -> np.ndarray:
+    """Lifted matrix of any linear operation on an N-sample signal, column by column.
+
+    For operations that are linear but not Toeplitz, such as the zero-phase
+    filters of the complementary estimate (23) or ``filtfilt`` with its end
+    padding, which enter ``F_u``, ``F_y`` of eq. (15).
+
+    Parameters
+    ----------
+    func : callable
+        ``func(x) -> y`` for ``x`` of shape (n,); must be linear.
+    n : int
+        Number of samples.
+
+    Returns
+    -------
+    numpy.ndarray
+        (n, n) matrix ``A`` with ``A @ x == func(x)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> operator_matrix(lambda x: np.cumsum(x), 3).tolist()
+    [[1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [1.0, 1.0, 1.0]]
+    """
+    eye = np.eye(n)
+    cols = [np.asarray(func(eye[:, k]), dtype=float) for k in range(n)]
+    if any(c.shape != (n,) for c in cols):
+        raise ValueError(f"func must map an ({n},) signal to an ({n},) signal")
+    return np.column_stack(cols)
+
+
 def _as_matrix(x, n: int) -> np.ndarray:
     if np.isscalar(x):
         return float(x) * np.eye(n)
