@@ -74,3 +74,4 @@ stages:
               tukey_alpha: 0.95
               q_cutoff_hz: 10.0    # second-order Butterworth, section 8.1
               q_order: 2
+report: {figures: [gantry_case]}   # cosim report RUN/case1: Fig. 12-16 analogues

@@ -77,3 +77,4 @@ stages:
               kappa: 0.9           # |Q||1 - LG| <= kappa where the model limits Q
               q_order: 2
               complementary_hz: [4.5, 2.625]   # eq. (24)
+report: {figures: [gantry_case]}   # cosim report RUN/case2a: Fig. 12-16 analogues

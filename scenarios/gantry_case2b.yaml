@@ -76,3 +76,4 @@ stages:
               learn_up_to_hz: 30.0 # robust Q learning up to 30 Hz, section 8.2
               kappa: 0.9           # |Q||1 - LG| <= kappa where the model limits Q
               q_order: 2
+report: {figures: [gantry_case]}   # cosim report RUN/case2b: Fig. 12-16 analogues

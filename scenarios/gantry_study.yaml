@@ -134,6 +134,13 @@ stages:
               learn_up_to_hz: 30.0 # robust Q learning up to 30 Hz, section 8.2
               kappa: 0.9           # |Q||1 - LG| <= kappa where the model limits Q
               q_order: 2
+  - name: repeat
+    kind: gantry_repeat            # Fig. 17-18: case 1 five times from identical inputs
+    settings:
+      repeats: 5
+      iterations: 5
+      block: {case: "1", gamma: 0.9, delta: 5, tukey_r: 100, tukey_alpha: 0.95,
+              q_cutoff_hz: 10.0, q_order: 2}
   - name: report
     kind: gantry_report            # Table 1 analogue, Fig. 22, report.md
 report: {figures: [gantry_case]}

@@ -959,6 +959,13 @@ class GantryIlc:
 # stage: the robot's properties and models (sections 3-4, 6)
 
 
+def _stage_summary(ctx, wall: float) -> None:
+    """summary.json of a procedure stage with its own wall time, s (the study adds
+    the contract keys it lacks)."""
+    ctx.rundir.write_summary({"scenario": ctx.scenario.name, "trials": [], "best_trial": None,
+                              "stopped_because": "max-trials", "wall_time_s": wall})
+
+
 @register_stage("gantry_properties")
 def properties_stage(ctx) -> dict:
     """Experiments and models of sections 3-4 and 6; writes figures into plots/.
@@ -989,6 +996,7 @@ def properties_stage(ctx) -> dict:
     except Exception as e:  # noqa: BLE001 - figures must not lose the models
         _log(f"gantry_properties: figures failed: {type(e).__name__}: {e}")
     out.pop("estimates", None)           # signals: in properties_data.npz
+    _stage_summary(ctx, out["wall_s"])
     return out
 
 
@@ -1014,6 +1022,72 @@ def _save_property_data(path: Path, data: dict, out: dict) -> None:
     for k, v in (out.get("estimates") or {}).items():
         arrays[f"estimates/{k}"] = np.asarray(v)
     np.savez_compressed(path / "properties_data.npz", **arrays)
+
+
+@register_stage("gantry_repeat")
+def repeat_stage(ctx) -> dict:
+    """Fig. 17-18: the case-1 ILC repeated from identical first-iteration inputs.
+
+    Settings: ``repeats`` (5), ``iterations`` (5), ``block`` (the gantry_ilc
+    settings, default case 1 of the paper). Each repeat runs the nominal command
+    and then ILC iterations; the non-repeatable effects differ between repeats
+    (the mechanism's trial index is ``100 * repeat + iteration``).
+    """
+    from orchestrator.campaign import BlockContext, CampaignState
+    t0 = time.monotonic()
+    s = dict(ctx.settings or {})
+    bad = sorted(set(s) - {"repeats", "iterations", "block"})
+    if bad:
+        raise ValueError(f"gantry_repeat: unknown setting(s) {bad}; valid: block, iterations, "
+                         f"repeats")
+    reps, iters = int(s.get("repeats", 5)), int(s.get("iterations", 5))
+    settings = dict(s.get("block") or {"case": "1"})
+    settings.setdefault("analysis", False)
+    motor = np.zeros((reps, iters + 1, 2))
+    tool = np.zeros((reps, iters + 1, 2))
+    system = ctx.build_system()
+    try:
+        for rep in range(reps):
+            blk = GantryIlc(settings, BlockContext(ctx.scenario, system, ctx.outputs, None))
+            ref = blk.ref
+            tables = {"command": command_table(system, ref.ry, ref.ryd)}
+            metrics = []
+            for k in range(iters + 1):
+                res = ctx.run_trial(system, 100 * rep + k, tables)
+                if res.status != "ok":
+                    raise RuntimeError(f"repeat {rep}, iteration {k} failed: {res.error}")
+                out = blk.update(res, CampaignState(k, metrics, res.tables))
+                metrics.append(out.metric)
+                motor[rep, k] = out.info["motor_1"], out.info["motor_2"]
+                tool[rep, k] = out.info["tool_x"], out.info["tool_y"]
+                tables = out.tables
+    finally:
+        system.close()
+    plt = _plt()
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.6))
+    it = np.arange(iters + 1)
+    for ax, data, labels, title in ((axs[0], motor, ("motor 1", "motor 2"), "motor side"),
+                                    (axs[1], tool, ("x", "y"), "tool side")):
+        for i in range(2):
+            lo, hi = data[:, :, i].min(axis=0), data[:, :, i].max(axis=0)
+            ax.fill_between(it, lo, hi, alpha=0.3)
+            ax.plot(it, data[:, :, i].mean(axis=0), "o-", ms=3, label=labels[i])
+        ax.set_yscale("log")
+        ax.set_xlabel("iteration")
+        ax.set_ylabel("eq. (31) [% of nominal]")
+        ax.set_title(f"{title}: spread over {reps} repeats", fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=7)
+    fig.suptitle("Fig. 17 / 18 analogue: case 1 repeated from identical first inputs",
+                 fontsize=10)
+    fig.tight_layout()
+    ctx.rundir.plots_dir.mkdir(parents=True, exist_ok=True)
+    fig.savefig(ctx.rundir.plots_dir / "fig17_18_repeat.png", dpi=120)
+    plt.close(fig)
+    _stage_summary(ctx, time.monotonic() - t0)
+    return {"motor": motor, "tool": tool,
+            "spread_motor": (motor.max(axis=0) - motor.min(axis=0)).tolist(),
+            "spread_tool": (tool.max(axis=0) - tool.min(axis=0)).tolist()}
 
 
 # ---------------------------------------------------------------------------------------
@@ -1258,6 +1332,7 @@ def case_figures(run_dir, summary, out_dir) -> list:
 
 REPORT_KEYS = {"cases": "case -> stage name of its campaign (default case1, case2a, ...)",
                "properties": "stage name of gantry_properties (default properties)",
+               "repeat": "stage name of gantry_repeat (default repeat; optional)",
                "table_iterations": "[first, last] iterations averaged for Table 1 (paper 5, 10)"}
 
 
@@ -1314,6 +1389,7 @@ def report_stage(ctx) -> dict:
         if str(case) in cases:
             figs[str(case)] = case_figures(root / stage, None, plots)
     figs["fig22"] = _fig22(cases, plots)
+    rep_plots = sorted((root / s.get("repeat", "repeat") / "plots").glob("fig*.png"))
     prop_stage = s.get("properties", "properties")
     props = ctx.outputs.get(prop_stage, {})
     prop_plots = sorted((root / prop_stage / "plots").glob("fig*.png"))
@@ -1322,7 +1398,8 @@ def report_stage(ctx) -> dict:
         if p.parent != ctx.rundir.path:
             walls[p.parent.name] = float(json.loads(p.read_text()).get("wall_time_s") or 0.0)
     analysis = {c: v["meta"].get("analysis") for c, v in cases.items()}
-    text = _report_md(cases, tab, analysis, props, prop_plots, figs, walls, ctx.rundir.path)
+    text = _report_md(cases, tab, analysis, props, prop_plots + rep_plots, figs, walls,
+                      ctx.rundir.path)
     (ctx.rundir.path / "report.md").write_text(text)
     summary = {"scenario": ctx.scenario.name, "trials": [], "best_trial": None,
                "stopped_because": "max-trials", "table1": tab,
