@@ -168,3 +168,13 @@ def test_kalman_pulse_responses_reproduce_the_estimate(data):
     ref = kf.estimate(u, ya)
     np.testing.assert_allclose(lin, ref, atol=1e-12 + 1e-9 * np.max(np.abs(ref)))
     assert np.max(np.abs(g_acc[:2])) == 0.0  # the lag: an acceleration pulse shows two samples later
+
+
+def test_stationary_gain_matches_python_control_dlqe():
+    ext = extend_with_derivatives(model_of(11.5, 0.03))
+    R2 = np.array([[0.065 ** 2]])
+    kf = stationary_kalman(ext, r=1e-6, R2=R2, acc_lag=0)
+    n = ext.A.shape[0]
+    L, P, _ = control.dlqe(ext.A, np.eye(n), ext.C, 1e-6 * np.eye(n), R2)
+    np.testing.assert_allclose(kf.K, L, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(kf.P, P, rtol=1e-8, atol=1e-15)
