@@ -6,6 +6,7 @@ from controllers.identification.inversion import Choreography, choreographed_ref
 from controllers.identification.sopdt import SopdtFit, StepDelay, fit_sopdt, simulate_sopdt, step_delay
 
 __all__ = [
-    "Choreography", "PolynomialModel", "SopdtFit", "arx", "oe", "select_delay", "StepDelay", "chirp", "choreographed_reference", "fit_sopdt",
-    "invert_sopdt", "prbs", "simulate_sopdt", "step", "step_delay", "white_noise",
+    "Choreography", "PolynomialModel", "SopdtFit", "StepDelay", "arx", "chirp", "choreographed_reference",
+    "fit_sopdt", "invert_sopdt", "oe", "prbs", "select_delay", "simulate_sopdt", "step", "step_delay",
+    "white_noise",
 ]

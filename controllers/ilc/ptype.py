@@ -47,7 +47,8 @@ class CommandLimits:
             raise ValueError(f"CommandLimits: lower must be < upper; violated for joint indices {bad.tolist()}")
         bad = np.flatnonzero(~(self.rate > 0))
         if bad.size:
-            raise ValueError(f"CommandLimits: rate must be > 0 (inf for none); violated for joint indices {bad.tolist()}")
+            raise ValueError("CommandLimits: rate must be > 0 (inf for none); violated for joint indices "
+                             f"{bad.tolist()}")
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
+from scipy import linalg, signal
 
 from controllers.ilc.ptype import lead_shift
 
@@ -98,8 +98,7 @@ def forward_backward_matrix(n: int, b: np.ndarray, a: np.ndarray) -> np.ndarray:
 
 
 def _lower_toeplitz(h: np.ndarray) -> np.ndarray:
-    from scipy.linalg import toeplitz
-    return toeplitz(h, np.zeros_like(h))
+    return linalg.toeplitz(h, np.zeros_like(h))
 
 
 def tukey_ramp(r: int, alpha: float) -> np.ndarray:
