@@ -71,8 +71,8 @@ def zero_phase_lowpass(x: np.ndarray, fs: float, cutoff_hz: float, order: int) -
     (0.996, 0.996)
     """
     x = np.asarray(x, dtype=float)
+    if x.ndim == 0 or x.shape[0] < 2:
+        raise ValueError(f"need at least 2 samples along axis 0 to filter, got shape {x.shape}")
     sos = butterworth_sos(fs, cutoff_hz, order)
     padlen = min(3 * (2 * sos.shape[0] + 1), x.shape[0] - 1)
-    if x.shape[0] < 2:
-        raise ValueError(f"need at least 2 samples to filter, got {x.shape[0]}")
     return signal.sosfiltfilt(sos, x, axis=0, padlen=padlen)
