@@ -150,23 +150,27 @@ def test_replication_member_parameters_and_member_wise_connections(tmp_path):
             parameters: {{k: {{column: k, scale: 0.5, where: worn}}, b: 1.0}}
           echo: {{python: "{MOCK}:Sink", rate: 10, for_each: joints}}
           one: {{python: "{MOCK}:Sink", rate: 10}}
+          fan: {{python: "{MOCK}:Sink", rate: 10, for_each: joints}}
         sources:
           cmd: {{file: cmd.csv, time_column: t, rate: 10, for_each: joints, ports: {{u: "{{member}}"}}}}
         connections:
           - cmd.u -> amp.u
           - amp.y -> echo.u
           - amp[beta].y -> one.u
+          - one.echo -> fan.u
         record:
-          r: {{rate: 10, signals: [cmd.u, echo.echo, one.echo]}}
+          r: {{rate: 10, signals: [cmd.u, echo.echo, one.echo, fan.echo]}}
         """, files={"joints.csv": table, "cmd.csv": data})
     assert list(s.wiring.instances) == ["amp[alpha]", "amp[beta]", "amp[gamma]",
-                                        "echo[alpha]", "echo[beta]", "echo[gamma]", "one"]
+                                        "echo[alpha]", "echo[beta]", "echo[gamma]", "one",
+                                        "fan[alpha]", "fan[beta]", "fan[gamma]"]
     with System(s) as sys_:
         r = run_trial(sys_)
     u, y = r.signals["cmd.u"], r.signals["echo.echo"]
     assert r.members["echo.echo"] == ["alpha", "beta", "gamma"]
     np.testing.assert_array_equal(y, u * np.array([0.5, 2.0, 2.0]) + 1.0)
     np.testing.assert_array_equal(r.signals["one.echo"], y[:, 1])
+    np.testing.assert_array_equal(r.signals["fan.echo"], np.repeat(y[:, 1:2], 3, axis=1))  # fan-out
 
 
 def test_units_step_at_their_own_rate_with_exact_times(tmp_path):
