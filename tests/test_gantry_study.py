@@ -176,3 +176,32 @@ def test_kalman_error_below_kinematic_on_square(case1):
     assert np.all(e_kin > 20e-6)                  # the structure really deflects
     assert np.all(e_kal < 0.5 * e_kin), (e_kal, e_kin)
     assert np.all(e_cf < e_kin), (e_cf, e_kin)
+
+
+def _toy_models():
+    m4 = {"b": [0.0, 0.05, 0.03], "a": [1.0, -1.1, 0.3]}          # r -> z_kin
+    m5 = {"b": [0.0, 0.02, 0.04, 0.01], "a": [1.0, -1.5, 0.8, -0.23]}  # r -> z
+    m6 = {"b": [0.0, 0.3], "a": [1.0, -0.7]}                         # z_kin -> z
+    tm = {"ref_to_kin": {"x": m4, "y": m4}, "ref_to_tool": {"x": m5, "y": m5},
+          "kin_to_tool": {"x": m6, "y": m6}}
+    return {"tool_models": tm, "kalman": {"r": [1e-10, 1e-10], "R2": [4e-3, 4e-3]}}
+
+
+@pytest.mark.parametrize("case", ["2a", "2b"])
+def test_lifted_G_of_estimate_cases_equals_the_chain(case):
+    """G of cases 2A/2B applied to an ILC signal equals running the identified models
+    and then the estimator itself on their outputs (the chain of eq. (10), (15))."""
+    from scipy import signal
+    n, fs = 400, 250.0
+    models = _toy_models()
+    t = np.arange(n) / fs
+    u = 1e-3 * np.sin(np.pi * t / t[-1]) ** 2 * np.sin(2 * np.pi * 6 * t)   # rest at both ends
+    G = g.case_lifted_G(case, 1, models, n, fs, (4.5, 2.625))
+    zk = signal.lfilter(models["tool_models"]["ref_to_kin"]["y"]["b"],
+                        models["tool_models"]["ref_to_kin"]["y"]["a"], u)
+    z = signal.lfilter(models["tool_models"]["ref_to_tool"]["y"]["b"],
+                       models["tool_models"]["ref_to_tool"]["y"]["a"], u)
+    acc = g.second_difference_matrix(n, fs) @ z
+    m = {"zkin": np.column_stack([zk, zk]), "acc": np.column_stack([acc, acc])}
+    zhat = g.estimate(case, m, models, fs, (4.5, 2.625))[:, 1]
+    assert np.max(np.abs(G @ u - zhat)) < 1e-3 * np.max(np.abs(zhat))

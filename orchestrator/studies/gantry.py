@@ -481,11 +481,25 @@ def tool_acceleration(acc: np.ndarray) -> np.ndarray:
     return acceleration_from_specific_force(acc, gravity=np.zeros(2), rotation=None)
 
 
-def complementary_lowpass_matrix(n: int, fs: float, cutoff_hz: float) -> np.ndarray:
-    """Lifted zero-phase low-pass G of eq. (23) (n, n): the estimator's own
-    filter applied to the unit impulses."""
-    from controllers.ilc.zero_phase import zero_phase_lowpass
-    return zero_phase_lowpass(np.eye(n), fs, cutoff_hz, 2)
+def complementary_operators(n: int, fs: float, cutoff_hz: float):
+    """Lifted operators (n, n) of the complementary estimate (23) as implemented
+    (``controllers.estimators.complementary_filter``, mean removal, double
+    integration, zero-phase G): from z_kin and from the acceleration to z_hat."""
+    from controllers.estimators.complementary import complementary_filter
+    from controllers.ilc.lifted import operator_matrix
+    z0 = np.zeros(n)
+
+    def est(zk, a):
+        return complementary_filter(zk, a, fs, cutoff_hz=cutoff_hz, order=2,
+                                    remove_mean=True).position
+    return operator_matrix(lambda x: est(x, z0), n), operator_matrix(lambda x: est(z0, x), n)
+
+
+def second_difference_matrix(n: int, fs: float) -> np.ndarray:
+    """Central second difference (n, n), 1/s^2: the acceleration at the samples."""
+    D = (np.diag(np.full(n - 1, 1.0), -1) - 2 * np.eye(n) + np.diag(np.full(n - 1, 1.0), 1))
+    D[0, :] = D[-1, :] = 0.0            # at rest at both ends of the record
+    return D * fs * fs
 
 
 def estimate(case: str, m: dict, models: dict, fs: float, comp_hz) -> np.ndarray:
@@ -718,11 +732,12 @@ def case_lifted_G(case: str, axis: int, models: dict, n: int, fs: float, comp_hz
     -----
     Case 1: ``G = T_uy,i`` (motor model (3), F_u = 0, F_y = 1). Case 3:
     ``G = T_uz`` (role of model (5); u enters like the tool reference).
-    Case 2A: ``G = C T_u,zkin + (I - C) T_uz`` with C the lifted zero-phase
-    complementary low-pass, since the double-integrated accelerometer is the
-    tool position at high frequency. Case 2B: ``G = K_kin T_u,zkin +
+    Case 2A: ``G = E_kin T_u,zkin + E_acc D2 T_uz`` with E_kin, E_acc the
+    lifted complementary estimator (23) as implemented (from z_kin and from the
+    acceleration) and D2 the central second difference: the accelerometer sees
+    the tool acceleration at the sample times. Case 2B: ``G = K_kin T_u,zkin +
     K_acc D2 T_uz`` with the Kalman filter's lifted operators from its input
-    (z_kin) and its measurement (acceleration, D2 the second difference / Ts^2).
+    (z_kin) and from the measured acceleration (its ``acc_lag`` included).
     """
     from controllers.ilc.lifted import toeplitz_matrix
     if case == "1":
@@ -733,11 +748,11 @@ def case_lifted_G(case: str, axis: int, models: dict, n: int, fs: float, comp_hz
         return T5
     T4 = toeplitz_matrix(_model(models, "ref_to_kin", axis), n)
     if case == "2a":
-        C = complementary_lowpass_matrix(n, fs, comp_hz[axis])
-        return C @ T4 + (np.eye(n) - C) @ T5
+        C_kin, C_acc = complementary_operators(n, fs, comp_hz[axis])
+        return C_kin @ T4 + C_acc @ second_difference_matrix(n, fs) @ T5
     if case == "2b":
         k_kin, k_acc = kalman_pulse_responses(models, axis, n, fs)
-        D2 = toeplitz_matrix(np.array([1.0, -2.0, 1.0]) * fs * fs, n)
+        D2 = second_difference_matrix(n, fs)
         return toeplitz_matrix(k_kin, n) @ T4 + toeplitz_matrix(k_acc, n) @ D2 @ T5
     raise ValueError(f"unknown case {case!r}")
 
@@ -761,7 +776,7 @@ def case_frequency_response(case: str, axis: int, models: dict, w: np.ndarray, f
         k_kin, k_acc = kalman_pulse_responses(models, axis, n, fs)
         K1 = signal.freqz(k_kin, [1.0], worN=w)[1]
         K2 = signal.freqz(k_acc, [1.0], worN=w)[1]
-        D2 = (1 - np.exp(-1j * w)) ** 2 * fs * fs
+        D2 = -4.0 * np.sin(w / 2) ** 2 * fs * fs          # central second difference
         return K1 * G4 + K2 * D2 * G5
     raise ValueError(f"unknown case {case!r}")
 
