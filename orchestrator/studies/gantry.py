@@ -20,6 +20,28 @@ Registered here (see ``orchestrator/README.md`` for the interfaces):
 
 Units: SI inside (m, rad, s); mm and um only in figures and the report,
 labelled. The ILC runs at the rate of the command source (250 Hz, Ts = 4 ms).
+
+Choices where the paper is silent (the plant's are in plants/gantry_tau/README.md):
+
+* delay: ``ref_delay = 1`` sample in the CascadePPI FMUs (reference
+  communication); with the cascade's own lag the ARX delay search of section
+  4.1 then selects nk = 5, the delay of eq. (3) that L = 0.9 q^5 compensates.
+* identification: steps of 1/1.5/2 mm in x (both motors) up and back down;
+  the 1.5 mm down step validates (Fig. 8). PRBS of 1 mm on each motor
+  reference, 8 samples per bit and a 10 Hz low-pass (the torque stays below
+  its limit while the 7-12 Hz modes are excited), its derivative on the
+  velocity reference (the ILC channel). Black-box models are SISO output-error
+  fits on the diagonal, with the paper's orders: (5) nf = nb = 7, (4) 6,
+  (6) 10; (4)-(5) from PRBS, (6) from the nominal square as in the paper.
+* Kalman filter: one per axis on the diagonal of (6); accelerometer mean
+  removed (the tool rests at both ends), acc_lag = 1; R2 from the residual of
+  the open-loop model (27), r of R1 = r I from a grid by least error on the
+  nominal square.
+* cases 2-3: the ILC signal is tool-side (x, y) and enters the motor
+  references through the rigid inverse kinematics; Q is :func:`robust_qbar`
+  (learning up to 30 Hz, capped where the model gives |1 - L G| > 1).
+* sigma-bar and rho are computed on the samples where Q_w > 0 (the paper's
+  "fully learned part plus twice the weighting vector").
 """
 from __future__ import annotations
 
@@ -1409,9 +1431,10 @@ def report_stage(ctx) -> dict:
     props = ctx.outputs.get(prop_stage, {})
     prop_plots = sorted((root / prop_stage / "plots").glob("fig*.png"))
     walls = {}
-    for p in sorted(root.glob("*/summary.json")):
-        if p.parent != ctx.rundir.path:
-            walls[p.parent.name] = float(json.loads(p.read_text()).get("wall_time_s") or 0.0)
+    for st in ctx.scenario.stages or []:          # in study order
+        p = root / st.name / "summary.json"
+        if st.name != ctx.stage.name and p.is_file():
+            walls[st.name] = float(json.loads(p.read_text()).get("wall_time_s") or 0.0)
     analysis = {c: v["meta"].get("analysis") for c, v in cases.items()}
     text = _report_md(cases, tab, analysis, props, prop_plots + rep_plots, figs, walls,
                       ctx.rundir.path)
