@@ -897,6 +897,11 @@ class GantryIlc:
                 f"{ax}: sigma-bar (17) = {a['sigma_bar']:.3f}, rho (16) = {a['rho']:.3f}"
                 for ax, a in self.analysis.items())
                 + f"  (paper: sigma-bar {PAPER['sigma'][self.case]})")
+        if context.rundir is not None and self.models is not None:
+            try:
+                frequency_figure(self, context.rundir.plots_dir)
+            except Exception as e:  # noqa: BLE001 - a figure must not stop the campaign
+                _log(f"gantry_ilc: frequency figure failed: {type(e).__name__}: {e}")
         if context.rundir is not None:
             from orchestrator.rundir import write_json
             write_json(context.rundir.path / "gantry_case.json", {
@@ -1262,6 +1267,39 @@ def property_figures(path: Path, data: dict, out: dict) -> list[Path]:
     return files
 
 
+def frequency_figure(blk, plots: Path) -> Path:
+    """Fig. 19 / 23 analogue: ``|1 - L G|`` from the identified models against
+    ``|Q|^-1 = |Qbar|^-2`` per axis; monotone convergence for long records needs
+    the first below the second (``|Q| |1 - L G| < 1``)."""
+    from scipy import signal
+    plt = _plt()
+    w = np.linspace(1e-3, np.pi, 2048)
+    f = w * blk.fs / (2 * np.pi)
+    fig, axs = plt.subplots(1, 2, figsize=(9, 3.6), sharey=True)
+    for i, ax_name in enumerate(blk._axes()):
+        G_w = case_frequency_response(blk.case, i, blk.models, w, blk.fs, blk.comp_hz)
+        one_lg = np.abs(1 - blk.gamma * np.exp(1j * w * blk.delta) * G_w)
+        Q = np.abs(signal.freqz(*blk.qbars[i], worN=w)[1]) ** 2
+        ax = axs[i]
+        ax.semilogy(f, one_lg, "b-", lw=1, label="|1 - L G|")
+        ax.semilogy(f, 1.0 / np.maximum(Q, 1e-12), "r--", lw=1, label="|Q|^-1 = |Qbar|^-2")
+        ax.semilogy(f, Q * one_lg, "k:", lw=1, label="|Q| |1 - L G|")
+        ax.axhline(1.0, color="0.5", lw=0.5)
+        ax.set_ylim(1e-2, 1e2)
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_title(ax_name, fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+    axs[0].legend(fontsize=7)
+    fig.suptitle(f"{CASE_TITLE[blk.case]}: frequency-domain convergence picture "
+                 f"(Fig. 19 / 23 analogue)", fontsize=10)
+    fig.tight_layout()
+    plots.mkdir(parents=True, exist_ok=True)
+    out = plots / f"case{blk.case}_frequency.png"
+    fig.savefig(out, dpi=120)
+    plt.close(fig)
+    return out
+
+
 def read_case(run_dir) -> dict:
     """One case's run directory as arrays: per-trial measures (31), its settings,
     and the nominal (trial 0) and last trial's signals."""
@@ -1424,7 +1462,8 @@ def report_stage(ctx) -> dict:
     figs = {}
     for case, stage in stages.items():
         if str(case) in cases:
-            figs[str(case)] = case_figures(root / stage, None, plots)
+            figs[str(case)] = case_figures(root / stage, None, plots) + sorted(
+                (root / stage / "plots").glob("case*_frequency.png"))
     figs["fig22"] = _fig22(cases, plots)
     rep_plots = sorted((root / s.get("repeat", "repeat") / "plots").glob("fig*.png"))
     prop_stage = s.get("properties", "properties")
