@@ -285,6 +285,7 @@ PROPERTY_KEYS = {
     "tool_model": "{nf, nb, nk} of the OE model r -> z (role of eq. (5))",
     "ref_kin_model": "{nf, nb, nk} of the OE model r -> z_kin (role of eq. (4))",
     "kin_model": "{nf, nb, nk} of the OE model z_kin -> z (role of eq. (6))",
+    "kin_model_from": "data of model (6): 'square' (the paper) or 'prbs'",
     "complementary_hz": "cutoffs of the complementary filter G, [x, y] Hz, eq. (24)",
     "kalman_r_grid": "candidate process-noise factors r of R1 = r I (eq. (28)), searched",
     "signals": "role -> recorded signal name (q1, q2, gx, gy, ax, ay)",
@@ -479,11 +480,19 @@ def identify(data: dict, s: dict) -> dict:
             v = prbs[-1]
             rec["fit_validation"] = _fit_percent(v[yk][:, ax], m.simulate(v["r"][:, ax]))
             tools[key][axn] = rec
-        # eq. (6) from the square-like trajectory, as in the paper
-        m = oe(square["z"][:, ax], square["zkin"][:, ax], nb=int(sq["nb"]), nf=int(sq["nf"]),
-               nk=int(sq["nk"]), dt=1 / fs)
+        # eq. (6) from the square-like trajectory, as in the paper (or from PRBS)
+        src = str(s.get("kin_model_from", "square"))
+        if src == "square":
+            ys, us = square["z"][:, ax], square["zkin"][:, ax]
+            other = data["fast"][1] if len(data["fast"]) > 1 else square
+        elif src == "prbs":
+            ys, us = [d["z"][:, ax] for d in fit_on], [d["zkin"][:, ax] for d in fit_on]
+            other = prbs[-1]
+        else:
+            raise ValueError(f"gantry_properties.kin_model_from: 'square' or 'prbs', got {src!r}")
+        m = oe(ys, us, nb=int(sq["nb"]), nf=int(sq["nf"]), nk=int(sq["nk"]), dt=1 / fs)
         rec = _pm(m)
-        other = data["fast"][1] if len(data["fast"]) > 1 else square
+        rec["data"] = src
         rec["fit_validation"] = _fit_percent(other["z"][:, ax], m.simulate(other["zkin"][:, ax]))
         tools["kin_to_tool"][axn] = rec
     out["tool_models"] = tools
