@@ -127,30 +127,86 @@ def fmu_path(spec: UnitSpec):
 
 
 def apply_port_map(iface: UnitInterface, spec: UnitSpec) -> UnitInterface:
-    """Rename FMU variables to scenario ports through the vendor port map
-    (:mod:`orchestrator.vendor.port_map`); SI = gain * fmu value + offset."""
+    """The interface of a co-simulation FMU under its vendor port map, for the
+    compiled path.
+
+    The mapped ports are those :func:`orchestrator.vendor.fmu_file.resolve_ports`
+    gives (the view the vendor checks and the model-exchange and
+    out-of-process units use): outputs may be FMU locals, port-map
+    parameters are in SI. Each port carries the map's affine conversion
+    from the FMU value, ``si = scale * fmu + offset`` (``PortMapping.affine``
+    of the FMU's declared unit: mm -> m is 1e-3, deg -> rad is pi/180), and is
+    labelled with the SI unit it produces (``PortMapping.port_unit``).
+    Unmapped real inputs and outputs stay ports under their FMU names, as
+    the FMU declares them.
+
+    The engine's signal slots hold FMU values; the conversion is applied
+    where a value crosses into SI: folded into the gain/offset of every
+    connection reading or writing the port (:func:`_resolve_connection`),
+    into every recorder of an output (:class:`orchestrator.system.SignalLayout`),
+    and into parameters and constant inputs before they are set.
+    """
     try:
+        from .vendor.fmu_file import is_state, read_description, resolve_ports, variables
         from .vendor.port_map import as_port_map
     except ImportError:
         raise ValueError("port_map: needs orchestrator.vendor.port_map, not available yet") from None
     mapping = as_port_map(spec.port_map, f"{spec.port_map_loc} units.{spec.name}.port_map")
-    by_var = {pm.variable: (port, pm) for port, pm in mapping.items()}
+    md = read_description(iface.path)
+    layout = resolve_ports(md, mapping, where=f"units.{spec.name}.")
     out = UnitInterface({}, {}, {}, {}, iface.kind, iface.fmi_version, iface.path,
                         iface.can_get_set_state, iface.model_identifier)
-    out.non_real = dict(iface.non_real)
-    rename = {}
-    for group in ("inputs", "outputs", "parameters"):
+    mapped = {m.variable for m in mapping.values()}
+    out.non_real = {n: ps for n, ps in iface.non_real.items() if n not in mapped}
+
+    def spec_of(rp, causality: str) -> PortSpec:
+        v = rp.variable
+        return PortSpec(rp.port, causality, rp.info.unit, _raw_start(v), v.type,
+                        v.variability or "", v.description or "", v.valueReference,
+                        scale=rp.gain, offset=rp.offset)
+
+    for port, rp in layout.inputs.items():
+        out.inputs[port] = spec_of(rp, "input")
+    for port, rp in layout.outputs.items():
+        out.outputs[port] = spec_of(rp, "output")
+    # unmapped real inputs/outputs stay ports under their FMU names, unconverted
+    # (a map renames what it names; an SSP import maps only the renamed ports)
+    for group in ("inputs", "outputs"):
+        ports = getattr(out, group)
         for name, ps in getattr(iface, group).items():
-            port, pm = by_var.get(name, (name, None))
-            rename[name] = port
-            new = PortSpec(port, ps.causality, ps.unit, ps.start, ps.type, ps.variability,
-                           ps.description, ps.vr)
-            if pm is not None and group != "parameters":
-                new.scale, new.offset = pm.affine(ps.unit)
-                new.unit = pm.port_unit(ps.unit).si
-            getattr(out, group)[port] = new
-    out.feedthrough = {rename[o]: {rename[i] for i in deps} for o, deps in iface.feedthrough.items()}
+            if name not in mapped and name not in ports:
+                ports[name] = ps
+    # feedthrough in port names: the FMU's declared dependencies (FMU names) through
+    # the map; an output mapped onto a local has none if it is a state, else all inputs
+    in_port = {rp.variable.name: p for p, rp in layout.inputs.items()}
+    in_port.update({n: n for n in out.inputs if n not in layout.inputs})
+    for port in out.outputs:
+        rp = layout.outputs.get(port)
+        var = rp.variable.name if rp is not None else port
+        if var in iface.feedthrough:
+            out.feedthrough[port] = {in_port[i] for i in iface.feedthrough[var] if i in in_port}
+        else:
+            out.feedthrough[port] = set() if is_state(md, rp.variable) else set(out.inputs)
+    byname = variables(md)
+    pports = layout.parameter_ports or {}
+    for name, info in layout.parameters.items():
+        if name in pports:
+            out.parameters[name] = spec_of(pports[name], "parameter")
+        else:
+            ps = iface.parameters.get(name)
+            v = byname[name]
+            out.parameters[name] = ps if ps is not None else PortSpec(
+                name, "parameter", info.unit, _raw_start(v), v.type, v.variability or "",
+                v.description or "", v.valueReference)
     return out
+
+
+def _raw_start(v) -> float | None:
+    """An FMU variable's start value as a float, in the FMU's own unit."""
+    try:
+        return float(v.start) if v.start not in (None, "") else None
+    except (TypeError, ValueError):
+        return None
 
 
 def vendor_unit(spec: UnitSpec, instance_name: str, parameters: dict | None = None):

@@ -171,6 +171,23 @@ def rewrite_fmu(src: Path, dst: Path, drop_prefix: str = "", replace: dict[str, 
     return dst
 
 
+def relabel_units(src: Path, dst: Path, units: dict[str, tuple[str, str]]) -> Path:
+    """Copy a faulty.c FMU declaring other units: ``{old: (new, BaseUnit attrs)}``.
+
+    faulty.c integrates ``y' = k u`` whatever the units, so relabelling
+    ``m/s``, ``m`` as ``mm/s``, ``mm`` makes it an FMU that works in mm: fed
+    1000 times the SI input it returns 1000 times the SI output.
+    """
+    with zipfile.ZipFile(src) as zf:
+        md = zf.read("modelDescription.xml").decode()
+    defs = "".join(f'<Unit name="{new}"><BaseUnit {attrs}/></Unit>' for new, attrs in units.values()
+                   if f'<Unit name="{new}">' not in md)
+    for old, (new, _) in units.items():
+        md = md.replace(f'unit="{old}"', f'unit="{new}"')
+    md = md.replace("<UnitDefinitions>", "<UnitDefinitions>" + defs, 1)
+    return rewrite_fmu(src, dst, replace={"modelDescription.xml": md.encode()})
+
+
 # -- the cascade + vendor plant scenario, run once through the CLI ---------------------------
 # Gains of the CascadePPI defaults (controllers/cascade_ppi); the plant, port map
 # and reference are those of tests/test_vendor_cascade.py.
