@@ -1,0 +1,137 @@
+# Seed 000, section V-A, second scenario: no manually tuned command is available.
+# Eq. (2) is identified per joint on the worn robot (white noise around mid-range;
+# chirp and step checks), inverted on the choreographed motion to give the first
+# command, and ILC refines it.
+#   cosim run scenarios/humanoid_from_model.yaml --out runs/humanoid_from_model
+# The choreographed motion itself still comes from playing the animation on the
+# nominal robot (as in the paper, which uses the same choreographed motion for
+# both scenarios); the manual command is not used as a start. Units SI.
+name: humanoid_from_model
+description: seed 000 scenario 2 - no manual command; identification on the worn robot, model-inversion start, ILC
+seed: 0
+duration_s: 30
+
+sets:
+  joints:
+    table: ../plants/humanoid/joints.csv      # 37 joints, HydraulicJoint/ValveController columns
+
+units:
+  joint:                                     # one HydraulicJoint FMU per joint, 1 kHz
+    builtin: HydraulicJoint
+    rate: 1000
+    for_each: joints
+    parameters: &joint_parameters
+      linear: {column: linear}
+      theta_min: {column: theta_min}
+      theta_max: {column: theta_max}
+      theta0: {column: theta0}
+      J: {column: J}
+      r: {column: r}
+      tau_g: {column: tau_g}
+      theta_down: {column: theta_down}
+      b_visc: {column: b_visc}
+      tau_coulomb: {column: tau_coulomb}
+      omega_coulomb: {column: omega_coulomb}
+      k_stop: {column: k_stop}
+      d_stop: {column: d_stop}
+      A_a: {column: A_a}
+      A_b: {column: A_b}
+      V_dead_a: {column: V_dead_a}
+      V_dead_b: {column: V_dead_b}
+      C_leak: {column: C_leak}
+      K_check: {column: K_check}
+      Q_rated: {column: Q_rated}
+      theta_noise: {column: theta_noise}
+      theta_quant: {column: theta_quant}
+      force_noise: {column: force_noise}
+      h_int: {column: h_int}
+  valve:                                     # one ValveController FMU per joint (eq. (1)), 1 kHz
+    builtin: ValveController
+    rate: 1000
+    for_each: joints
+    parameters:
+      K_theta: {column: K_theta}             # nominal; the worn stages override it
+      K_dtheta: {column: K_dtheta}
+      K_F: {column: K_F}
+      f_vel: {column: f_vel}
+      v_max: {column: v_max}
+  link:                                      # PC -> joint controller: one 120 Hz frame of delay
+    python: plants.humanoid.link:CommandLink # (sec. IV-B "communication time delay"; 8.3 ms is
+    rate: 120                                # our choice, see plants/humanoid/link.py)
+    for_each: joints
+    parameters: {frames: 1}
+
+sources:
+  command:                                   # theta_c at 120 Hz (sec. III-B); stages supply it
+    rate: 120
+    for_each: joints
+    ports: {theta_c: "{member}"}
+  reference:                                 # the choreographed motion (read by the ILC only)
+    rate: 120
+    for_each: joints
+    ports: {theta_d: "{member}"}
+
+connections:
+  - command.theta_c -> link.theta_c_in
+  - link.theta_c -> valve.theta_c
+  - joint.theta -> valve.theta
+  - joint.force -> valve.force
+  - valve.valve_cmd -> joint.valve_cmd
+
+record:
+  command_rate:                              # what the 120 Hz level reads back
+    rate: 120
+    signals: [joint.theta, command.theta_c]
+
+campaign:                                    # the ILC of sec. IV-A, used by both campaign stages
+  max_trials: 25
+  stop: error-increased                      # first rise of eq. (3); the best trial is kept
+  blocks:
+    - block: humanoid_ilc
+      settings:
+        command: command.theta_c
+        reference: reference.theta_d
+        measured: joint.theta
+        gamma: 0.5                           # sec. V-B (tuned on the left elbow bend)
+        cutoff_hz: 2.0                       # error filter: the choreography's band (see report)
+        order: 2
+        lead: 0                              # the paper uses e(j), no time shift
+        range_margin: 0.02                   # commands stay 2 % of the range off the end stops
+        rate_factor: 2.0                     # command rate limit = 2 x the joint's rated speed
+
+stages:
+  - name: choreography
+    kind: humanoid_choreography
+    settings: {seed: 0}
+  - name: nominal
+    kind: humanoid_reference
+    tables_from: [choreography]
+    settings: {cutoff_hz: 2.0, order: 2, difference: forward}
+  - name: identification
+    kind: humanoid_identification
+    overrides: &worn
+      units:
+        valve:
+          parameters:
+            K_theta: {column: K_theta, scale: 0.25, where: degradable}
+    settings:
+      white_s: 20
+      white_amplitude: 0.05                  # std, fraction of the joint range
+      white_bandwidth_hz: 5.0                # flat to 5 Hz: the band a joint can follow
+      chirp_amplitude: 0.08
+      chirp_f1_hz: 2.0
+      step_amplitude: 0.08
+      max_delay_s: 0.08
+      prefilter_hz: 15.0
+      prefilter_order: 4
+      fit_offset: true
+      param_tolerance: 0.10
+      delay_tolerance: 0.05
+      workers: 2
+  - name: model_inversion
+    kind: humanoid_model_inversion
+    settings: {reference_from: nominal, model_from: identification}
+  - name: from_model
+    kind: campaign
+    overrides: *worn
+    tables_from: [nominal, model_inversion]

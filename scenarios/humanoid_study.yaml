@@ -1,0 +1,172 @@
+# The whole 37-joint hydraulic humanoid study of seed 000 in one run:
+#   cosim run scenarios/humanoid_study.yaml --out runs/humanoid_study
+# Stages (one run directory each under --out):
+#   choreography      the animator's manually tuned command (plants/humanoid, seeded)
+#   nominal           that command played on the nominal robot; the choreographed
+#                     motion = the measured motion through a 2 Hz zero-phase
+#                     Butterworth filter (sec. V-A)
+#   identification    eq. (2) per joint on the worn robot: white noise around
+#                     mid-range (fit), 0-2 Hz chirp (10 % check), step (5 % delay check)
+#   model_inversion   eq. (2) inverted on the choreographed motion (sec. V-A)
+#   wear_from_manual  ILC on the worn robot from the manual command (sec. V-A, scenario 1)
+#   wear_from_model   ILC on the worn robot from the model-inversion command (scenario 2)
+#   gamma_sweep       learning gain on the left elbow bend alone (sec. V-B)
+#   report            Fig. 4, Fig. 7, identification fits, report.md
+# Wear (sec. V-A): K_theta cut to a quarter on the 26 degradable joints (all but
+# the 10 fingers and the mouth). Units SI: rad, m (shoulders), s.
+name: humanoid_study
+description: seed 000 end to end - nominal run, reference, identification, two ILC campaigns
+seed: 0
+duration_s: 30
+
+sets:
+  joints:
+    table: ../plants/humanoid/joints.csv      # 37 joints, HydraulicJoint/ValveController columns
+
+units:
+  joint:                                     # one HydraulicJoint FMU per joint, 1 kHz
+    builtin: HydraulicJoint
+    rate: 1000
+    for_each: joints
+    parameters: &joint_parameters
+      linear: {column: linear}
+      theta_min: {column: theta_min}
+      theta_max: {column: theta_max}
+      theta0: {column: theta0}
+      J: {column: J}
+      r: {column: r}
+      tau_g: {column: tau_g}
+      theta_down: {column: theta_down}
+      b_visc: {column: b_visc}
+      tau_coulomb: {column: tau_coulomb}
+      omega_coulomb: {column: omega_coulomb}
+      k_stop: {column: k_stop}
+      d_stop: {column: d_stop}
+      A_a: {column: A_a}
+      A_b: {column: A_b}
+      V_dead_a: {column: V_dead_a}
+      V_dead_b: {column: V_dead_b}
+      C_leak: {column: C_leak}
+      K_check: {column: K_check}
+      Q_rated: {column: Q_rated}
+      theta_noise: {column: theta_noise}
+      theta_quant: {column: theta_quant}
+      force_noise: {column: force_noise}
+      h_int: {column: h_int}
+  valve:                                     # one ValveController FMU per joint (eq. (1)), 1 kHz
+    builtin: ValveController
+    rate: 1000
+    for_each: joints
+    parameters:
+      K_theta: {column: K_theta}             # nominal; the worn stages override it
+      K_dtheta: {column: K_dtheta}
+      K_F: {column: K_F}
+      f_vel: {column: f_vel}
+      v_max: {column: v_max}
+  link:                                      # PC -> joint controller: one 120 Hz frame of delay
+    python: plants.humanoid.link:CommandLink # (sec. IV-B "communication time delay"; 8.3 ms is
+    rate: 120                                # our choice, see plants/humanoid/link.py)
+    for_each: joints
+    parameters: {frames: 1}
+
+sources:
+  command:                                   # theta_c at 120 Hz (sec. III-B); stages supply it
+    rate: 120
+    for_each: joints
+    ports: {theta_c: "{member}"}
+  reference:                                 # the choreographed motion (read by the ILC only)
+    rate: 120
+    for_each: joints
+    ports: {theta_d: "{member}"}
+
+connections:
+  - command.theta_c -> link.theta_c_in
+  - link.theta_c -> valve.theta_c
+  - joint.theta -> valve.theta
+  - joint.force -> valve.force
+  - valve.valve_cmd -> joint.valve_cmd
+
+record:
+  command_rate:                              # what the 120 Hz level reads back
+    rate: 120
+    signals: [joint.theta, command.theta_c]
+
+campaign:                                    # the ILC of sec. IV-A, used by both campaign stages
+  max_trials: 25
+  stop: error-increased                      # first rise of eq. (3); the best trial is kept
+  blocks:
+    - block: humanoid_ilc
+      settings:
+        command: command.theta_c
+        reference: reference.theta_d
+        measured: joint.theta
+        gamma: 0.5                           # sec. V-B (tuned on the left elbow bend)
+        cutoff_hz: 2.0                       # error filter: the choreography's band (see report)
+        order: 2
+        lead: 0                              # the paper uses e(j), no time shift
+        range_margin: 0.02                   # commands stay 2 % of the range off the end stops
+        rate_factor: 2.0                     # command rate limit = 2 x the joint's rated speed
+
+stages:
+  - name: choreography
+    kind: humanoid_choreography
+    settings: {seed: 0}
+  - name: nominal
+    kind: humanoid_reference
+    tables_from: [choreography]
+    settings: {cutoff_hz: 2.0, order: 2, difference: forward}
+  - name: identification
+    kind: humanoid_identification
+    overrides: &worn
+      units:
+        valve:
+          parameters:
+            K_theta: {column: K_theta, scale: 0.25, where: degradable}
+    settings:
+      white_s: 20
+      white_amplitude: 0.05                  # std, fraction of the joint range
+      white_bandwidth_hz: 5.0                # flat to 5 Hz: the band a joint can follow
+      chirp_amplitude: 0.08
+      chirp_f1_hz: 2.0
+      step_amplitude: 0.08
+      max_delay_s: 0.08
+      prefilter_hz: 15.0
+      prefilter_order: 4
+      fit_offset: true
+      param_tolerance: 0.10
+      delay_tolerance: 0.05
+      workers: 2
+  - name: model_inversion
+    kind: humanoid_model_inversion
+    settings: {reference_from: nominal, model_from: identification}
+  - name: wear_from_manual
+    kind: campaign
+    overrides: *worn
+    tables_from: [choreography, nominal]
+  - name: wear_from_model
+    kind: campaign
+    overrides: *worn
+    tables_from: [nominal, model_inversion]
+  - name: gamma_sweep                        # sec. V-B: gamma tuned on the left elbow bend alone
+    kind: humanoid_gamma_sweep
+    overrides:
+      sets: {joints: {members: [l_elbow_bend]}}
+      units:
+        valve:
+          parameters:
+            K_theta: {column: K_theta, scale: 0.25, where: degradable}
+    settings:
+      gammas: [0.25, 0.5, 1.0, 1.5]
+      trials: 12
+      reference_from: nominal
+      command_from: choreography
+      cutoff_hz: 2.0
+      order: 2
+  - name: report
+    kind: humanoid_report
+    settings:
+      nominal: nominal
+      identification: identification
+      campaigns: {from_manual: wear_from_manual, from_model: wear_from_model}
+      gamma_sweep: gamma_sweep
+      fig7_joints: [l_elbow_bend, l_shoulder, head_nod]

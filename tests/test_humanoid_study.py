@@ -1,0 +1,140 @@
+"""The humanoid study on a few joints and short motions (seed 000, sec. IV-V).
+
+The scenarios are the real ones (scenarios/humanoid_*.yaml) cut to a few
+joints and 8 s; everything runs through the orchestrator and the
+HydraulicJoint + ValveController FMUs.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from controllers.identification import choreographed_reference, fit_sopdt, invert_sopdt
+from controllers.ilc import error_metric, joint_rms
+from orchestrator.scenario import load_scenario
+from orchestrator.studies.humanoid import (identification_commands, n_rows, robot_of,
+                                           source_table)
+from orchestrator.system import System
+from orchestrator.trial import run_trial
+
+REPO = Path(__file__).resolve().parents[1]
+JOINTS = ["l_elbow_bend", "head_nod", "l_index"]       # arm, head, a non-degradable finger
+DURATION = 8.0
+
+
+def _scenario(tmp_path, name, *, worn, duration=DURATION, members=JOINTS):
+    doc = yaml.safe_load((REPO / "scenarios" / "humanoid_study.yaml").read_text())
+    doc["name"] = name
+    doc["duration_s"] = duration
+    doc["sets"]["joints"]["table"] = str(REPO / "plants" / "humanoid" / "joints.csv")
+    doc["sets"]["joints"]["members"] = list(members)
+    doc.pop("stages")
+    doc.pop("campaign")
+    if worn:
+        doc["units"]["valve"]["parameters"]["K_theta"] = {
+            "column": "K_theta", "scale": 0.25, "where": "degradable"}
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    return load_scenario(path)
+
+
+def _play(scen, command):
+    with System(scen) as system:
+        table = source_table(scen, "command", "theta_c", robot_of(scen).names, command,
+                             base=system.tables["command"])
+        res = run_trial(system, 0, {"command": table})
+    assert res.status == "ok", res.error
+    return res.signals["joint.theta"]
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("humanoid")
+    nominal = _scenario(tmp, "nominal", worn=False)
+    worn = _scenario(tmp, "worn", worn=True)
+    robot = robot_of(nominal)
+    manual = robot.choreography(seed=3, duration=DURATION).command[: n_rows(nominal, "command")]
+    theta_nom = _play(nominal, manual)
+    ref = choreographed_reference(theta_nom, 120.0, cutoff_hz=2.0, order=2, difference="forward")
+    theta_worn = _play(worn, manual)
+    return dict(tmp=tmp, nominal=nominal, worn=worn, robot=robot, manual=manual, ref=ref,
+                theta_nom=theta_nom, theta_worn=theta_worn)
+
+
+def test_wear_first_trial_measurably_worse_than_nominal(study):
+    e_nom = joint_rms(study["ref"].pos - study["theta_nom"])
+    e_worn = joint_rms(study["ref"].pos - study["theta_worn"])
+    degradable = np.array([j.degradable for j in study["robot"]])
+    # A quarter of K_theta: the worn arm and head joints lag and miss by far more ...
+    assert np.all(e_worn[degradable] > 3.0 * e_nom[degradable]), (e_nom, e_worn)
+    # ... while the finger, not degraded, moves exactly as before (same FMU seed).
+    np.testing.assert_allclose(e_worn[~degradable], e_nom[~degradable], rtol=1e-9)
+    assert error_metric(study["ref"].pos - study["theta_worn"]) > \
+        2.0 * error_metric(study["ref"].pos - study["theta_nom"])
+
+
+@pytest.fixture(scope="module")
+def identified(study):
+    """White-noise and chirp fits of eq. (2) on the worn elbow and head (12 s records)."""
+    members = ["l_elbow_bend", "head_nod"]
+    scen = _scenario(study["tmp"], "ident", worn=True, duration=16.0, members=members)
+    robot = robot_of(scen)
+    fs, n = 120.0, n_rows(scen, "command")
+    settings = {"lead_in_s": 2.0, "white_s": 10.0, "settle_s": 1.0, "white_amplitude": 0.05,
+                "white_bandwidth_hz": 5.0, "chirp_amplitude": 0.08, "step_amplitude": 0.08,
+                "seed": 1}
+    plan = identification_commands(robot, fs, n, settings)
+    opts = dict(max_delay_s=0.06, prefilter_hz=15.0, prefilter_order=4, fit_offset=True,
+                settle_s=0.0)
+    fits = {}
+    for kind, seg_name in (("noise", "white"), ("chirp", "chirp")):
+        cmd, segs = plan[kind]
+        theta = _play(scen, cmd)
+        seg = segs[seg_name]
+        fits[seg_name] = [fit_sopdt(cmd[seg, j], theta[seg, j], fs, **opts)
+                          for j in range(len(members))]
+    return members, fits
+
+
+def _response(fit, f_hz):
+    s = 2j * np.pi * f_hz
+    return np.exp(-s * fit.T) / (fit.a2 * s**2 + fit.a1 * s + fit.a0)
+
+
+def test_identification_white_noise_and_chirp_agree(identified):
+    """The paper's check: the 0-2 Hz chirp gives the white-noise constants within 10 %.
+
+    The worn joints respond as first-order lags with a delay below 5 Hz, so
+    a2 only has to be negligible in both fits (its term a2*w^2 stays under 1 %
+    of a0 at 2 Hz); a1, a0, T and the model's response over 0-2 Hz must agree.
+    """
+    members, fits = identified
+    f = np.linspace(0.05, 2.0, 40)
+    w2 = (2 * np.pi * 2.0) ** 2
+    for j, name in enumerate(members):
+        w, c = fits["white"][j], fits["chirp"][j]
+        assert w.fit_percent > 90.0 and c.fit_percent > 90.0, (name, w, c)
+        for p in ("a1", "a0", "T"):
+            assert getattr(c, p) == pytest.approx(getattr(w, p), rel=0.10), (name, p, w, c)
+        assert w.a2 * w2 < 0.01 * w.a0 and c.a2 * w2 < 0.01 * c.a0, (name, w, c)
+        # one frame of link delay (8.3 ms) plus the joint's own lags
+        assert 1 / 120 < w.T < 0.03, (name, w)
+        np.testing.assert_allclose(_response(c, f), _response(w, f), rtol=0.05, err_msg=name)
+
+
+def test_model_inversion_start_beats_degraded_manual_command(study, identified):
+    members, fits = identified
+    robot = study["robot"]
+    idx = [robot.names.index(m) for m in members]
+    ref = study["ref"]
+    cmd = study["manual"].copy()
+    cmd[:, idx] = invert_sopdt(fits["white"], ref.pos[:, idx], ref.vel[:, idx], ref.acc[:, idx],
+                               120.0, extra_advance_s=0.5 / 120.0)
+    theta = _play(study["worn"], cmd)
+    e_model = joint_rms(ref.pos[:, idx] - theta[:, idx])
+    e_manual = joint_rms(ref.pos[:, idx] - study["theta_worn"][:, idx])
+    # The inverted model undoes most of the worn joints' lag.
+    assert np.all(e_model < 0.5 * e_manual), (e_model, e_manual)
