@@ -2,6 +2,14 @@
 it) and the runtime units: :class:`FmuUnit` (an FMI 2.0/3.0 co-simulation FMU
 through fmpy) and in-process Python units (:class:`orchestrator.protocol.PythonUnit`).
 
+:class:`FmuUnit` is the one way a co-simulation FMU runs, built-in or vendor:
+the compiled engine calls it through :meth:`FmuUnit.binding`; a host stepping
+it from Python (the out-of-process worker of
+:mod:`orchestrator.vendor.isolated`, the instantiate probe, hand-written test
+loops) uses the same instance through its :class:`~orchestrator.protocol.PythonUnit`
+methods (:meth:`FmuUnit.load`, ``bind``, ``exchange``, ``do_step``), with the
+same SI conversion of a vendor port map (``PortSpec.scale``/``offset``).
+
 FMU life cycle (every status checked; a failure raises
 :class:`~orchestrator.protocol.UnitError` with the FMU's own log lines)::
 
@@ -25,6 +33,8 @@ import tempfile
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
 
 from .protocol import FmuBinding, PortInfo, UnitError
 
@@ -187,32 +197,94 @@ class FmuUnit:
     path : Path
         The .fmu archive.
     interface : UnitInterface
-        From :func:`fmu_interface`.
+        From :func:`fmu_interface` (and
+        :func:`orchestrator.wiring.port_map_interface` for a vendor port map).
     values : dict of str to float
         Parameter and input start values to set before initialization, in
         the FMU's own units (already converted from SI by the caller).
     step_size : float
         Communication step, s.
+    log_to : file-like, optional
+        Also write every FMU log line here, flushed (the out-of-process
+        worker: the lines before a crash survive it).
+    start : bool
+        Instantiate, initialize and snapshot now (False: the caller runs the
+        stages itself, as the instantiate probe does to report which failed).
     """
 
     def __init__(self, name: str, path: Path, interface: UnitInterface,
-                 values: dict[str, float], step_size: float):
+                 values: dict[str, float], step_size: float, log_to=None, start: bool = True):
         self.name, self.path, self.interface = name, Path(path), interface
         self.values = dict(values)
         self.step_size = step_size
+        #: the FMU's log (logger callback); one list for the unit's life, so a
+        #: reference taken by the engine stays current
         self.log_lines: list[str] = []
+        self._log_to = log_to
         self.slave = None
         self._state = None
         self.resets = 0
         self.reinstantiations = 0
-        self._instantiate()
-        self._initialize()
-        self._snapshot()
+        self._host = None
+        if start:
+            self._instantiate()
+            self._initialize()
+            self._snapshot()
+
+    @classmethod
+    def load(cls, path, rate, parameters: dict[str, float] | None = None, port_map=None,
+             name: str | None = None, log_to=None, start: bool = True) -> "FmuUnit":
+        """A co-simulation FMU as a unit stepped from Python, port map applied.
+
+        Parameters
+        ----------
+        path : path-like
+            The ``.fmu``.
+        rate : Fraction or int
+            Communication rate, Hz (step ``1/rate`` s).
+        parameters : dict of str to float, optional
+            By FMU variable name in the FMU's units, or by port-map name in SI.
+        port_map : dict, optional
+            Scenario port -> FMU variable (:mod:`orchestrator.vendor.port_map`).
+        name : str, optional
+            Unit name in messages; the model identifier by default.
+        log_to : file-like, optional
+            Copy of the FMU log, flushed per line.
+        start : bool
+            As for the constructor.
+
+        Returns
+        -------
+        FmuUnit
+            With ``inputs``/``outputs``/``parameters``/``feedthrough`` in
+            scenario port names.
+
+        Examples
+        --------
+        >>> from fmus.build import builtin_fmu
+        >>> u = FmuUnit.load(builtin_fmu("CascadePPI"), 250, {"Kp": 9.0})
+        >>> sorted(u.inputs)[:2], u.step_size
+        (['q', 'q_ref'], 0.004)
+        >>> u.close()
+        """
+        from fractions import Fraction
+        iface = fmu_interface(Path(path))
+        if port_map:
+            from .wiring import port_map_interface
+            iface = port_map_interface(iface, port_map, where=f"unit {name or path} port_map")
+        values = {}
+        for p, v in (parameters or {}).items():
+            ps = iface.parameters.get(p) or iface.inputs.get(p)
+            if ps is None:
+                raise ValueError(f"{path}: no parameter {p!r} (parameters: "
+                                 f"{', '.join(sorted(iface.parameters)) or 'none'})")
+            values[p] = (float(v) - ps.offset) / ps.scale
+        return cls(name or iface.model_identifier, path, iface, values,
+                   float(1 / Fraction(rate)), log_to=log_to, start=start)
 
     # -- life cycle --------------------------------------------------------------
-    def _call(self, what: str, fn, *args, **kwargs):
+    def _call(self, what: str, fn, *args, t: float = 0.0, **kwargs):
         from fmpy.fmi1 import FMICallException
-        t = 0.0
         try:
             return fn(*args, **kwargs)
         except FMICallException as e:
@@ -222,7 +294,8 @@ class FmuUnit:
         except UnitError:
             raise
         except Exception as e:  # noqa: BLE001 - fmpy raises plain Exceptions (instantiate)
-            raise UnitError(self.name, t, "Error", self.log_lines + [str(e)], call=what) from None
+            self.log_lines.append(f"[host] {type(e).__name__}: {e}")
+            raise UnitError(self.name, t, "Error", self.log_lines, call=what) from None
 
     def _instantiate(self):
         from fmpy import read_model_description
@@ -231,7 +304,7 @@ class FmuUnit:
         iface = self.interface
         kwargs = dict(guid=md.guid, modelIdentifier=iface.model_identifier,
                       unzipDirectory=unzip, instanceName=self.name)
-        lines = self.log_lines
+        lines, copy = self.log_lines, self._log_to
         if iface.fmi_version == 2:
             from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
                                    fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
@@ -239,7 +312,7 @@ class FmuUnit:
             from fmpy.logging import addLoggerProxy
 
             def logger(env, instance, status, category, message):
-                _append(lines, status, category, message)
+                _append(lines, status, category, message, copy)
 
             cb = fmi2CallbackFunctions()
             cb.logger = fmi2CallbackLoggerTYPE(logger)
@@ -253,7 +326,7 @@ class FmuUnit:
             from fmpy.fmi3 import FMU3Slave
 
             def logger(env, status, category, message):
-                _append(lines, status, category, message)
+                _append(lines, status, category, message, copy)
 
             self._callbacks = (logger,)
             self.slave = self._call("instantiate", FMU3Slave, **kwargs)
@@ -263,23 +336,45 @@ class FmuUnit:
     def _set_values(self):
         if not self.values:
             return
-        vrs = [self.interface.port(n).vr for n in self.values]
-        vals = [float(v) for v in self.values.values()]
-        if self.interface.fmi_version == 2:
-            self._call("fmi2SetReal", self.slave.setReal, vrs, vals)
-        else:
-            self._call("fmi3SetFloat64", self.slave.setFloat64, vrs, vals)
+        fmi3 = self.interface.fmi_version == 3
+        by_type: dict[str, tuple[list, list]] = {}
+        for n, v in self.values.items():
+            ps = self.interface.port(n)
+            kind = ("real" if ps.type in _SI_REAL else "bool" if ps.type == "Boolean" else "int")
+            vrs, vals = by_type.setdefault(kind, ([], []))
+            vrs.append(ps.vr)
+            vals.append(float(v) if kind == "real" else bool(v) if kind == "bool" else int(v))
+        s = self.slave
+        for kind, (vrs, vals) in by_type.items():
+            if kind == "real":
+                self._call("fmi3SetFloat64" if fmi3 else "fmi2SetReal",
+                           s.setFloat64 if fmi3 else s.setReal, vrs, vals)
+            elif kind == "bool":
+                self._call("fmi3SetBoolean" if fmi3 else "fmi2SetBoolean", s.setBoolean, vrs, vals)
+            else:
+                self._call("fmi3SetInt32" if fmi3 else "fmi2SetInteger",
+                           s.setInt32 if fmi3 else s.setInteger, vrs, vals)
+
+    def _tolerance(self) -> float | None:
+        """The FMU's default-experiment tolerance (vendor FMUs with an internal
+        solver use it; ours declare none)."""
+        if not hasattr(self, "_tol"):
+            from fmpy import read_model_description
+            de = read_model_description(str(self.path)).defaultExperiment
+            self._tol = float(de.tolerance) if de is not None and de.tolerance else None
+        return self._tol
 
     def _initialize(self):
         s = self.slave
+        tol = self._tolerance()
         if self.interface.fmi_version == 2:
-            self._call("fmi2SetupExperiment", s.setupExperiment, None, 0.0)
+            self._call("fmi2SetupExperiment", s.setupExperiment, tol, 0.0)
             self._set_values()
             self._call("fmi2EnterInitializationMode", s.enterInitializationMode)
             self._call("fmi2ExitInitializationMode", s.exitInitializationMode)
         else:
             self._set_values()
-            self._call("fmi3EnterInitializationMode", s.enterInitializationMode, None, 0.0)
+            self._call("fmi3EnterInitializationMode", s.enterInitializationMode, tol, 0.0)
             self._call("fmi3ExitInitializationMode", s.exitInitializationMode)
 
     def _snapshot(self):
@@ -336,6 +431,101 @@ class FmuUnit:
         except Exception:  # noqa: BLE001
             pass
 
+    # -- stepped from Python (the PythonUnit protocol) ---------------------------------
+    @property
+    def inputs(self) -> dict[str, PortInfo]:
+        """Input ports, SI (start values converted through the port map)."""
+        return {n: _info(ps) for n, ps in self.interface.inputs.items()}
+
+    @property
+    def outputs(self) -> dict[str, PortInfo]:
+        """Output ports, SI."""
+        return {n: _info(ps) for n, ps in self.interface.outputs.items()}
+
+    @property
+    def parameters(self) -> dict[str, PortInfo]:
+        """Parameters (FMU names in FMU units; port-map names in SI)."""
+        return {n: _info(ps) for n, ps in self.interface.parameters.items()}
+
+    @property
+    def feedthrough(self) -> dict[str, set[str]]:
+        """Output -> the inputs it depends on directly."""
+        return self.interface.feedthrough
+
+    def setup(self, parameters: dict[str, float], seed: int) -> None:
+        """Instantiate if not yet; with ``parameters`` (as for :meth:`load`), set
+        them and initialize again. ``seed`` is unused (an FMU takes a ``seed``
+        parameter if it has one)."""
+        for p, v in (parameters or {}).items():
+            ps = self.interface.parameters.get(p) or self.interface.inputs.get(p)
+            if ps is None:
+                raise ValueError(f"unit {self.name}: no parameter {p!r} (parameters: "
+                                 f"{', '.join(sorted(self.interface.parameters)) or 'none'})")
+            self.values[p] = (float(v) - ps.offset) / ps.scale
+        if self.slave is None:
+            self._instantiate()
+            self._initialize()
+            self._snapshot()
+            return
+        if not parameters:
+            return
+        if self._state is not None:
+            (self.slave.freeFMUstate if self.interface.fmi_version == 2
+             else self.slave.freeFMUState)(self._state)
+            self._state = None
+        try:
+            self._call("reset", self.slave.reset)
+            self._initialize()
+        except UnitError:
+            self.close()
+            self._instantiate()
+            self._initialize()
+        self._snapshot()
+
+    def bind(self, signals: np.ndarray, input_slots: dict[str, int],
+             output_slots: dict[str, int]) -> None:
+        """Attach to a shared signal array (SI); ports missing from the slots are
+        left alone (inputs keep the FMU's value, outputs are not read)."""
+        ins = [(self.interface.inputs[p], k) for p, k in input_slots.items()
+               if p in self.interface.inputs]
+        outs = [(self.interface.outputs[p], k) for p, k in output_slots.items()
+                if p in self.interface.outputs]
+        self._host = _Host(signals, ins, outs)
+
+    def exchange(self, t: float) -> None:
+        """Set the bound inputs from the signal array, then write the outputs, at ``t``, s."""
+        h, s = self._host, self.slave
+        fmi3 = self.interface.fmi_version == 3
+        if h.n_in:
+            h.in_np[:] = (h.signals[h.in_slots] - h.in_off) / h.in_gain
+            n = h.n_in
+            st = (s.dll.fmi3SetFloat64(s.component, h.in_vr, n, h.in_buf, n) if fmi3
+                  else s.dll.fmi2SetReal(s.component, h.in_vr, n, h.in_buf))
+            if st > 1:
+                raise self._status_error(t, "fmi3SetFloat64" if fmi3 else "fmi2SetReal", st)
+        if h.n_out:
+            n = h.n_out
+            st = (s.dll.fmi3GetFloat64(s.component, h.out_vr, n, h.out_buf, n) if fmi3
+                  else s.dll.fmi2GetReal(s.component, h.out_vr, n, h.out_buf))
+            if st > 1:
+                raise self._status_error(t, "fmi3GetFloat64" if fmi3 else "fmi2GetReal", st)
+            h.signals[h.out_slots] = h.out_gain * h.out_np + h.out_off
+
+    def do_step(self, t: float, h: float) -> None:
+        """Advance from ``t`` to ``t + h``, s; a status above Warning raises UnitError."""
+        s = self.slave
+        if self.interface.fmi_version == 3:
+            self._call("fmi3DoStep", s.doStep, t, h, t=t)
+            return
+        st = s.dll.fmi2DoStep(s.component, t, h, 1)
+        if st > 1:
+            raise self._status_error(t, "fmi2DoStep", st)
+
+    def _status_error(self, t: float, call: str, status: int) -> UnitError:
+        label = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
+        return UnitError(self.name, t, label[status] if 0 <= status < 6 else str(status),
+                         self.log_lines, call=call)
+
     def __del__(self):
         try:
             self.close()
@@ -343,8 +533,38 @@ class FmuUnit:
             pass
 
 
-def _append(lines: list, status, category, message):
+def _info(ps: PortSpec) -> PortInfo:
+    start = ps.scale * ps.start + ps.offset if ps.start is not None else 0.0
+    return PortInfo(ps.name, ps.unit, ps.description, start)
+
+
+class _Host:
+    """Slots and ctypes arrays of an :class:`FmuUnit` stepped from Python
+    (allocated once: fmpy's ``setReal``/``getReal`` allocate per call)."""
+
+    def __init__(self, signals, ins, outs):
+        self.signals = signals
+        self.n_in, self.n_out = len(ins), len(outs)
+        self.in_slots = np.array([k for _, k in ins], np.int64)
+        self.out_slots = np.array([k for _, k in outs], np.int64)
+        self.in_gain = np.array([ps.scale for ps, _ in ins])
+        self.in_off = np.array([ps.offset for ps, _ in ins])
+        self.out_gain = np.array([ps.scale for ps, _ in outs])
+        self.out_off = np.array([ps.offset for ps, _ in outs])
+        self.in_vr = (ctypes.c_uint32 * max(1, self.n_in))(*[ps.vr for ps, _ in ins])
+        self.out_vr = (ctypes.c_uint32 * max(1, self.n_out))(*[ps.vr for ps, _ in outs])
+        self.in_buf = (ctypes.c_double * max(1, self.n_in))()
+        self.out_buf = (ctypes.c_double * max(1, self.n_out))()
+        self.in_np = np.ctypeslib.as_array(self.in_buf)[:self.n_in]
+        self.out_np = np.ctypeslib.as_array(self.out_buf)[:self.n_out]
+
+
+def _append(lines: list, status, category, message, copy=None):
     label = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
     st = label[status] if isinstance(status, int) and 0 <= status < 6 else str(status)
     dec = (lambda b: b.decode("utf-8", "replace") if isinstance(b, bytes) else str(b))
-    lines.append(f"[{st}] {dec(category)}: {dec(message)}")
+    line = f"[{st}] {dec(category)}: {dec(message)}"
+    lines.append(line)
+    if copy is not None:
+        copy.write(line + "\n")
+        copy.flush()

@@ -127,8 +127,14 @@ def fmu_path(spec: UnitSpec):
 
 
 def apply_port_map(iface: UnitInterface, spec: UnitSpec) -> UnitInterface:
-    """The interface of a co-simulation FMU under its vendor port map, for the
-    compiled path.
+    """:func:`port_map_interface` of a scenario unit's FMU under its ``port_map``."""
+    return port_map_interface(iface, spec.port_map,
+                              f"{spec.port_map_loc} units.{spec.name}.port_map")
+
+
+def port_map_interface(iface: UnitInterface, port_map, where: str) -> UnitInterface:
+    """The interface of a co-simulation FMU under a vendor port map, for
+    :class:`~orchestrator.units.FmuUnit` (compiled engine or a Python host).
 
     The mapped ports are those :func:`orchestrator.vendor.fmu_file.resolve_ports`
     gives (the view the vendor checks and the model-exchange and
@@ -137,27 +143,42 @@ def apply_port_map(iface: UnitInterface, spec: UnitSpec) -> UnitInterface:
     from the FMU value, ``si = scale * fmu + offset`` (``PortMapping.affine``
     of the FMU's declared unit: mm -> m is 1e-3, deg -> rad is pi/180), and is
     labelled with the SI unit it produces (``PortMapping.port_unit``).
-    Unmapped real inputs and outputs stay ports under their FMU names, as
-    the FMU declares them.
+    With a port map, the mapped ports are the unit's ports: an unmapped FMU
+    input keeps its start value (as on the model-exchange and out-of-process
+    paths, :mod:`orchestrator.vendor.fmu_file`).
 
-    The engine's signal slots hold FMU values; the conversion is applied
-    where a value crosses into SI: folded into the gain/offset of every
-    connection reading or writing the port (:func:`_resolve_connection`),
-    into every recorder of an output (:class:`orchestrator.system.SignalLayout`),
-    and into parameters and constant inputs before they are set.
+    On the compiled path the engine's signal slots hold FMU values; the
+    conversion is applied where a value crosses into SI: folded into the
+    gain/offset of every connection reading or writing the port
+    (:func:`_resolve_connection`), into every recorder of an output
+    (:class:`orchestrator.system.SignalLayout`), and into parameters and
+    constant inputs before they are set.
+
+    Parameters
+    ----------
+    iface : UnitInterface
+        From :func:`orchestrator.units.fmu_interface`.
+    port_map : dict
+        Raw scenario node or parsed :class:`~orchestrator.vendor.port_map.PortMapping` s.
+    where : str
+        Location for messages (``"s.yaml:14 units.plant.port_map"``).
+
+    Returns
+    -------
+    UnitInterface
+        Ports in scenario names with ``scale``/``offset`` (SI per FMU unit).
     """
     try:
-        from .vendor.fmu_file import is_state, read_description, resolve_ports, variables
+        from .vendor.fmu_file import read_description, resolve_ports, variables
         from .vendor.port_map import as_port_map
     except ImportError:
         raise ValueError("port_map: needs orchestrator.vendor.port_map, not available yet") from None
-    mapping = as_port_map(spec.port_map, f"{spec.port_map_loc} units.{spec.name}.port_map")
+    mapping = as_port_map(port_map, where)
     md = read_description(iface.path)
-    layout = resolve_ports(md, mapping, where=f"units.{spec.name}.")
+    layout = resolve_ports(md, mapping, where=f"{where}.")
     out = UnitInterface({}, {}, {}, {}, iface.kind, iface.fmi_version, iface.path,
                         iface.can_get_set_state, iface.model_identifier)
-    mapped = {m.variable for m in mapping.values()}
-    out.non_real = {n: ps for n, ps in iface.non_real.items() if n not in mapped}
+    out.non_real = {}         # unmapped non-real ports are not ports under a map
 
     def spec_of(rp, causality: str) -> PortSpec:
         v = rp.variable
@@ -169,24 +190,9 @@ def apply_port_map(iface: UnitInterface, spec: UnitSpec) -> UnitInterface:
         out.inputs[port] = spec_of(rp, "input")
     for port, rp in layout.outputs.items():
         out.outputs[port] = spec_of(rp, "output")
-    # unmapped real inputs/outputs stay ports under their FMU names, unconverted
-    # (a map renames what it names; an SSP import maps only the renamed ports)
-    for group in ("inputs", "outputs"):
-        ports = getattr(out, group)
-        for name, ps in getattr(iface, group).items():
-            if name not in mapped and name not in ports:
-                ports[name] = ps
     # feedthrough in port names: the FMU's declared dependencies (FMU names) through
     # the map; an output mapped onto a local has none if it is a state, else all inputs
-    in_port = {rp.variable.name: p for p, rp in layout.inputs.items()}
-    in_port.update({n: n for n in out.inputs if n not in layout.inputs})
-    for port in out.outputs:
-        rp = layout.outputs.get(port)
-        var = rp.variable.name if rp is not None else port
-        if var in iface.feedthrough:
-            out.feedthrough[port] = {in_port[i] for i in iface.feedthrough[var] if i in in_port}
-        else:
-            out.feedthrough[port] = set() if is_state(md, rp.variable) else set(out.inputs)
+    out.feedthrough = {o: set(deps) for o, deps in layout.feedthrough.items()}
     byname = variables(md)
     pports = layout.parameter_ports or {}
     for name, info in layout.parameters.items():

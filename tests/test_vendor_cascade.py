@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from orchestrator.vendor.co_simulation import CoSimulationUnit
+from orchestrator.units import FmuUnit
 from orchestrator.vendor.model_exchange import ModelExchangeUnit
 from orchestrator.vendor.port_map import parse_port_map
 
@@ -70,8 +70,8 @@ def by_hand(n_ticks):
 
 def test_cascade_ppi_drives_vendor_mass_damper(vendor_fmus):
     from fmus.build import builtin_fmu
-    ctrl = CoSimulationUnit(builtin_fmu("CascadePPI"), Fraction(250),
-                            parameters={"Kp": KP, "Kv": KV, "Ti": TI})
+    ctrl = FmuUnit.load(builtin_fmu("CascadePPI"), Fraction(250),
+                        parameters={"Kp": KP, "Kv": KV, "Ti": TI})
     plant = ModelExchangeUnit(vendor_fmus["Mass_Damper"], Fraction(1000), parameters=PLANT,
                               port_map=parse_port_map(PORT_MAP, "test port_map"), rtol=1e-9)
     assert plant.inputs["torque"].unit == "N.m" and plant.outputs["q"].unit == "rad"

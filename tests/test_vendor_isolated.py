@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from orchestrator.protocol import UnitError
-from orchestrator.vendor.co_simulation import CoSimulationUnit
+from orchestrator.units import FmuUnit
 from orchestrator.vendor.isolated import IsolatedFmuUnit
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -24,7 +24,7 @@ def integrate(unit, n=100, u=2.0):
 
 def test_isolated_unit_gives_the_in_process_numbers(faulty_fmus):
     iso = IsolatedFmuUnit(faulty_fmus["Healthy"], 1000, parameters={"k": 3.0}, timeout_s=10)
-    inproc = CoSimulationUnit(faulty_fmus["Healthy"], 1000, parameters={"k": 3.0})
+    inproc = FmuUnit.load(faulty_fmus["Healthy"], 1000, parameters={"k": 3.0})
     a, b = integrate(iso), integrate(inproc)
     iso.close()
     assert np.array_equal(a, b)
@@ -61,11 +61,9 @@ def test_crash_or_hang_fails_the_trial_and_the_master_survives(faulty_fmus, tmp_
 
 
 def test_two_instances_of_a_once_per_process_fmu(faulty_fmus):
-    first = CoSimulationUnit(faulty_fmus["OncePerProcess"], 1000)
-    first.setup({}, 0)
-    second = CoSimulationUnit(faulty_fmus["OncePerProcess"], 1000, name="second")
+    first = FmuUnit.load(faulty_fmus["OncePerProcess"], 1000)
     with pytest.raises(UnitError, match="only one instance per process"):
-        second.setup({}, 0)
+        FmuUnit.load(faulty_fmus["OncePerProcess"], 1000, name="second")
     first.close()
     a = IsolatedFmuUnit(faulty_fmus["OncePerProcess"], 1000, parameters={"k": 1.0}, name="a")
     b = IsolatedFmuUnit(faulty_fmus["OncePerProcess"], 1000, parameters={"k": -2.0}, name="b")

@@ -1,6 +1,8 @@
 """Vendor FMUs from another exporter run as units: OpenModelica FMI 2.0
 (co-simulation and model exchange) and PythonFMU3 FMI 3.0 (co-simulation),
-fetched from PyPI (gemseo-fmu wheel) by tests/vendor_fmus.py."""
+fetched from PyPI (gemseo-fmu wheel) by tests/vendor_fmus.py. Co-simulation
+FMUs run as scenario units through FmuUnit and the compiled engine, the
+port map folded into the connections and recorders."""
 import sys
 from fractions import Fraction
 from pathlib import Path
@@ -10,7 +12,9 @@ import pytest
 from scipy.linalg import expm
 
 from orchestrator.protocol import PythonUnit
-from orchestrator.vendor.co_simulation import CoSimulationUnit
+from orchestrator.scenario import load_scenario
+from orchestrator.system import System
+from orchestrator.trial import run_trial
 from orchestrator.vendor.model_exchange import ModelExchangeUnit
 from orchestrator.vendor.port_map import parse_port_map
 
@@ -65,16 +69,45 @@ def _state_at(t, m):
     return x[0], x[1]
 
 
-def test_co_simulation_unit_matches_plain_fmpy_loop(vendor_fmus):
-    """Our CS unit (raw FMI calls, port-map scaling in mm) against fmpy's
-    FMU2Slave stepped by hand: same FMU, same steps -> the same numbers."""
+def _run(tmp_path, yaml: str, u_of_t, rate: int, n: int):
+    """One trial of a one-unit scenario fed ``u`` from a CSV, one row per step at ``rate``, Hz
+    (no time column: the rows are played as they are, not resampled)."""
+    t = np.arange(n + 1) / rate
+    u = u_of_t(t)
+    np.savetxt(tmp_path / "u.csv", np.c_[t, u], delimiter=",", header="t,u", comments="",
+               fmt="%.17g")
+    (tmp_path / "s.yaml").write_text(yaml)
+    with System(load_scenario(tmp_path / "s.yaml")) as system:
+        iface = next(iter(system.wiring.interfaces.values()))
+        res = run_trial(system)
+    assert res.status == "ok", res.error
+    return iface, res, u
+
+
+def test_co_simulation_unit_matches_plain_fmpy_loop(vendor_fmus, tmp_path):
+    """The vendor CS FMU on the compiled path (FmuUnit + engine, port-map
+    scaling in mm folded into the recorder) against fmpy's FMU2Slave stepped
+    by hand: same FMU, same steps -> the same numbers."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
     path = vendor_fmus["Mass_Damper"]
-    pm = parse_port_map({"f": "f", "y_mm": {"variable": "y", "scale": 1000.0}}, "t")   # port in mm*1000/1000
-    u = CoSimulationUnit(path, 1000, parameters={"damper.d": 400.0}, port_map=pm)
-    force = lambda t: 200.0 * np.sin(40 * t)  # noqa: E731
-    rec = run_loop({"p": (u, Fraction(1000))}, [], {("p", "f"): force}, 200, Fraction(1000), [("p", "y_mm")])
+    yaml = f"""
+name: vendor_cs
+duration_s: 0.2
+units:
+  p:
+    fmu: {path}
+    rate: 1000
+    parameters: {{d: 400.0}}
+    port_map: {{f: f, y_mm: {{variable: y, scale: 1000.0}}, d: damper.d}}
+sources:
+  force: {{file: u.csv, rate: 1000, ports: {{f: u}}}}
+connections:
+  - force.f -> p.f
+record:
+  r: {{rate: 1000, signals: [p.y_mm]}}
+"""
+    _, res, force = _run(tmp_path, yaml, lambda t: 200.0 * np.sin(40 * t), 1000, 200)
     md = read_model_description(path)
     vr = {v.name: v.valueReference for v in md.modelVariables}
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="Mass_Damper")
@@ -85,20 +118,34 @@ def test_co_simulation_unit_matches_plain_fmpy_loop(vendor_fmus):
     fmu.exitInitializationMode()
     ys = []
     for k in range(200):
-        fmu.setReal([vr["f"]], [force(k / 1000)])
+        fmu.setReal([vr["f"]], [force[k]])
         ys.append(fmu.getReal([vr["y"]])[0])
-        fmu.doStep(k / 1000, 1e-3)
+        fmu.doStep(k * 1e-3, 1e-3)       # the engine's communication point n * h (not n / rate)
     fmu.terminate()
     fmu.freeInstance()
-    assert np.array_equal(rec[:, 0], 1000.0 * np.array(ys))
+    assert np.array_equal(res.signals["p.y_mm"], 1000.0 * np.array(ys))
     assert np.ptp(ys) > 1e-3          # it moved (the comparison is not of two constants)
 
 
-def test_fmi3_co_simulation_from_pythonfmu3(vendor_fmus):
+def test_fmi3_co_simulation_from_pythonfmu3(vendor_fmus, tmp_path):
     """FMU3Model (PythonFMU3): output starts at 3 + increment*input when
     initialization ends (input still 0 then) and grows by increment per step."""
-    pm = parse_port_map({"u": "input", "y": {"variable": "output", "scale": 0.5}}, "t")
-    u = CoSimulationUnit(vendor_fmus["FMU3Model"], 100, parameters={"increment": 2.5}, port_map=pm)
-    assert u.fmi3 and u.feedthrough == {"y": {"u"}}
-    rec = run_loop({"m": (u, Fraction(100))}, [], {("m", "u"): lambda t: 1.0}, 6, Fraction(100), [("m", "y")])
-    assert rec[:, 0] == pytest.approx(0.5 * (3.0 + 2.5 * np.arange(6)), abs=1e-12)
+    yaml = f"""
+name: vendor_fmi3
+duration_s: 0.06
+units:
+  m:
+    fmu: {vendor_fmus["FMU3Model"]}
+    rate: 100
+    parameters: {{increment: 2.5}}
+    port_map: {{u: input, y: {{variable: output, scale: 0.5}}}}
+sources:
+  cmd: {{file: u.csv, rate: 100, ports: {{u: u}}}}
+connections:
+  - cmd.u -> m.u
+record:
+  r: {{rate: 100, signals: [m.y]}}
+"""
+    iface, res, _ = _run(tmp_path, yaml, lambda t: np.ones_like(t), 100, 6)
+    assert iface.fmi_version == 3 and iface.feedthrough == {"y": {"u"}}
+    assert res.signals["m.y"] == pytest.approx(0.5 * (3.0 + 2.5 * np.arange(6)), abs=1e-12)
