@@ -1,15 +1,21 @@
 """HydraulicJoint FMU (plants/hydraulic_joint): physics and numerics, FMI 2 and 3.
 
+The model's default integrator is Rodas3 (``integrator`` = 1); RK4
+(``integrator`` = 0) is kept as the reference the stiff scheme is checked
+against.
+
 The joint is wired to the ValveController FMU (eq. (1) of seed 000) in a
 plain fmpy loop at 1 kHz: joint outputs -> valve inputs, valve output ->
 joint input, then both doStep. Presets and gains: plants/hydraulic_joint.
 """
 from __future__ import annotations
 
+import csv
 import math
 import re
 import shutil
 from ctypes import byref
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -22,6 +28,7 @@ from fmpy.logging import addLoggerProxy
 from scipy import optimize, signal
 
 from plants.hydraulic_joint.presets import PRESETS
+from plants.hydraulic_joint.substep import stable_substep
 
 VERSIONS = [pytest.param(2, id="fmi2"), pytest.param(3, id="fmi3")]
 DT = 1e-3  # communication step, s (the 1 kHz loop of seed 000, sec. III-B)
@@ -229,13 +236,17 @@ def _bounds_ok(y, q, margin=0.02):
     return lo, hi, q["p_t"] - margin * span, q["p_s"] + margin * span
 
 
+@pytest.mark.parametrize("substep", ["preset", "rule"])
 @pytest.mark.parametrize("preset", ["torso_bend", "elbow", "finger"])
 @pytest.mark.parametrize("version", VERSIONS)
-def test_pressures_stay_between_tank_and_supply(make, version, preset):
+def test_pressures_stay_between_tank_and_supply(make, version, preset, substep):
     """Full-command square waves into the end stops and saturated closed-loop
-    steps keep both chambers within 2 % of [p_t, p_s] (check-valve excursion)."""
+    steps keep both chambers within 2 % of [p_t, p_s] (check-valve excursion),
+    at the preset's h_int and at the coarse Rodas3 substep of stable_substep."""
     p = PRESETS[preset]
-    q = p.plant
+    q = dict(p.plant)
+    if substep == "rule":
+        q["h_int"] = stable_substep(q)
     t = np.arange(1500) * DT
     joint = make("HydraulicJoint", version, q)
     u = np.sign(np.sin(2 * np.pi * 3.0 * t + 0.1)) * 5.0  # beyond saturation
@@ -255,22 +266,75 @@ def test_pressures_stay_between_tank_and_supply(make, version, preset):
     assert np.all(np.isfinite(y["theta_true"]))
 
 
-@pytest.mark.parametrize("preset", ["torso_bend", "elbow", "finger"])
-@pytest.mark.parametrize("version", VERSIONS)
-def test_substep_convergence(make, version, preset):
-    """Halving h_int (1e-5 s -> 5e-6 s) moves theta by < 1e-8 rad over a 2 s
-    valve-driven run with a step and a 1-11 Hz chirp in valve command."""
-    q = PRESETS[preset].plant
-    t = np.arange(2000) * DT
+def valve_test_signal(n=2000):
+    """Valve command of the convergence runs: +-0.05 pulses, then a 1-11 Hz
+    chirp of amplitude 0.1 from t = 1 s (1, per 1 ms step)."""
+    t = np.arange(n) * DT
     u = np.where((t >= 0.1) & (t < 0.5), 0.05, 0.0) - np.where((t >= 0.5) & (t < 0.9), 0.05, 0.0)
     tc = t - 1.0
-    u = np.where(t >= 1.0, 0.1 * np.sin(2 * np.pi * (tc + 5.0 * tc ** 2)), u)
+    return np.where(t >= 1.0, 0.1 * np.sin(2 * np.pi * (tc + 5.0 * tc ** 2)), u)
+
+
+@pytest.mark.parametrize("integrator", [pytest.param(0.0, id="rk4"), pytest.param(1.0, id="rodas3")])
+@pytest.mark.parametrize("preset", ["torso_bend", "elbow", "finger"])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_substep_convergence(make, version, preset, integrator):
+    """Halving h_int (1e-5 s -> 5e-6 s) moves theta by < 1e-8 rad over a 2 s
+    valve-driven run with a step and a 1-11 Hz chirp in valve command, with
+    either integrator."""
+    q = {**PRESETS[preset].plant, "integrator": integrator}
+    u = valve_test_signal()
     runs = [open_loop(make("HydraulicJoint", version, {**q, "h_int": h}), u) for h in (1e-5, 5e-6)]
     diff = np.abs(runs[0]["theta_true"] - runs[1]["theta_true"]).max()
     assert diff < 1e-8, diff
     assert diff > 0.0, "h_int had no effect: the substep is not used"
     # the run moved the joint (so the bound is not trivially met)
     assert np.ptp(runs[0]["theta_true"]) > 0.02
+
+
+JOINTS_CSV = Path(__file__).resolve().parents[1] / "plants" / "humanoid" / "joints.csv"
+#: joints.csv columns that belong to the ValveController or the table, not the joint
+NOT_PLANT = {"name", "group", "degradable", "K_theta", "K_dtheta", "K_F", "f_vel", "v_max"}
+#: The extremes of the humanoid table: the heaviest (inverted-pendulum) base,
+#: a joint without gravity, the linear shoulder (theta in m), the stiffest
+#: wrist, a finger (fastest hydraulics, stickiest friction) and the mouth.
+EXTREME_JOINTS = ["base_bend", "torso_twist", "l_shoulder", "l_wrist_rotate", "l_thumb", "mouth"]
+
+
+def humanoid_joint(name):
+    """HydraulicJoint parameters of one row of plants/humanoid/joints.csv, SI."""
+    lines = [ln for ln in JOINTS_CSV.read_text().splitlines() if not ln.startswith("#")]
+    for row in csv.DictReader(lines):
+        if row["name"] == name:
+            return {k: float(v) for k, v in row.items() if k not in NOT_PLANT}
+    raise KeyError(f"{JOINTS_CSV}: no joint {name!r}")
+
+
+@pytest.mark.parametrize("case", [*(f"preset:{k}" for k in ("torso_bend", "elbow", "finger")),
+                                  *EXTREME_JOINTS])
+def test_rodas3_at_its_substep_rule_agrees_with_fine_rk4(make, case):
+    """Rodas3 at stable_substep(params) follows RK4 at 1e-6 s (the reference)
+    to within 3 % of the joint's position quantization step theta_quant over
+    the 2 s valve-driven run, and halving its substep gets closer still.
+
+    FMI 2 only: both glues call the same model.c step (the FMI 3 numbers of
+    the other tests are identical).
+    """
+    q = dict(PRESETS[case[7:]].plant) if case.startswith("preset:") else humanoid_joint(case)
+    u = valve_test_signal()
+    h = stable_substep(q)
+    ref = open_loop(make("HydraulicJoint", 2, {**q, "integrator": 0.0, "h_int": 1e-6}), u)["theta_true"]
+    coarse, fine = (open_loop(make("HydraulicJoint", 2, {**q, "integrator": 1.0, "h_int": hh}), u)["theta_true"]
+                    for hh in (h, h / 2))
+    err, err_half = np.abs(coarse - ref).max(), np.abs(fine - ref).max()
+    assert err < 0.03 * q["theta_quant"], (err, q["theta_quant"], h)
+    assert err_half < err, (err_half, err)
+    # RK4 at the RK4 stability limit the table was sized for is also within it
+    if not case.startswith("preset:"):
+        rk4 = open_loop(make("HydraulicJoint", 2, {**q, "integrator": 0.0}), u)["theta_true"]
+        assert np.abs(rk4 - ref).max() < 0.03 * q["theta_quant"]
+    # the run moved the joint by many quantization steps (so the bound is not trivially met)
+    assert np.ptp(ref) > 20 * q["theta_quant"]
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -359,8 +423,8 @@ def test_linear_joint_tracks_and_carries_its_weight(make, version):
 
 @pytest.mark.parametrize("name,value", [
     ("J", 0.0), ("beta", -1.0), ("A_a", 0.0), ("A_b", -2e-4), ("V_dead_a", 0.0),
-    ("V_dead_b", float("nan")), ("p_s", 0.0), ("dp_lam", 0.0), ("h_int", 1e-3),
-    ("linear", 0.5), ("theta0", 10.0), ("seed", 1.5),
+    ("V_dead_b", float("nan")), ("p_s", 0.0), ("dp_lam", 0.0), ("h_int", 1e-2),
+    ("linear", 0.5), ("theta0", 10.0), ("seed", 1.5), ("integrator", 0.5), ("integrator", 2.0),
 ])
 @pytest.mark.parametrize("version", VERSIONS)
 def test_invalid_parameter_fails_with_its_name(builtin_fmus, version, name, value):
@@ -371,6 +435,30 @@ def test_invalid_parameter_fails_with_its_name(builtin_fmus, version, name, valu
         assert any(re.search(rf"\b{name}\b", line) for line in joint.log), joint.log
     finally:
         joint.close()
+
+
+@pytest.mark.parametrize("integrator,h_int", [(0.0, 1e-3), (0.0, 2e-4), (1.0, 3e-3)])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_substep_outside_the_integrators_reach_is_refused(builtin_fmus, version, integrator, h_int):
+    """RK4 refuses a substep outside its stability region (the elbow's
+    check-valve/orifice pressure pole is ~1.8e5 1/s, so 2.5/that = 1.4e-5 s),
+    Rodas3 one too coarse for the spool (2 pi 80 Hz * 1.7 * 3e-3 s > 2); the
+    message names h_int."""
+    joint = Slave(builtin_fmus[("HydraulicJoint", version)], version, initialize=False)
+    try:
+        with pytest.raises(FMICallException):
+            joint.initialize({"integrator": integrator, "h_int": h_int})
+        assert any(re.search(r"\bh_int\b", line) for line in joint.log), joint.log
+    finally:
+        joint.close()
+    # the substeps each integrator is meant for are accepted
+    for ok in ({"integrator": 0.0, "h_int": 1e-5}, {"integrator": 1.0, "h_int": stable_substep({})}):
+        joint = Slave(builtin_fmus[("HydraulicJoint", version)], version, initialize=False)
+        try:
+            joint.initialize(ok)
+            joint.step()
+        finally:
+            joint.close()
 
 
 @pytest.mark.parametrize("version", VERSIONS)

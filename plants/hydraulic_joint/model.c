@@ -54,7 +54,7 @@ typedef struct {
     double k_stop, d_stop;
     double p_s, p_t, beta, A_a, A_b, V_dead_a, V_dead_b, C_leak, K_check;
     double Q_rated, dp_rated, dp_lam, o_leak, f_valve, zeta_valve;
-    double theta_noise, theta_quant, force_noise, seed, h_int;
+    double theta_noise, theta_quant, force_noise, seed, h_int, integrator;
     /* input */
     double valve_cmd;
     /* outputs */
@@ -118,6 +118,8 @@ static const ilc_variable variables[] = {
     OUT("p_b", p_b_out, "Pa", "chamber B pressure"),
     OUT("spool", spool_out, "1", "spool position, normalized"),
     OUT("force_true", force_true, "N", "true piston force A_a*p_a - A_b*p_b"),
+    /* appended last so that the value references of the variables above stay */
+    PAR(integrator, "1", 1.0, "0 explicit RK4 (reference), 1 linearly implicit Rodas3 (stiff, default)"),
 };
 
 /* ---- deterministic noise: xoshiro256** seeded through splitmix64 ---- */
@@ -171,32 +173,55 @@ static double gravity(const HydraulicJoint *m, double theta) {
     return -m->tau_g * sin(theta - m->theta_down);
 }
 
-static void derivatives(const HydraulicJoint *m, double u, const double *x, double *dx) {
+/* Orifice law and its slope df/d(dp) = (dp^2/2 + dp_lam^2) / (dp^2 + dp_lam^2)^(5/4),
+ * 1/sqrt(Pa), sharing the fourth root (the costly part of a Rodas3 substep). */
+static double orifice_slope(double dp, double dp_lam, double *slope) {
+    const double q = dp * dp + dp_lam * dp_lam, r4 = sqrt(sqrt(q));
+    *slope = (0.5 * dp * dp + dp_lam * dp_lam) / (q * r4);
+    return dp / r4;
+}
+
+/* Right-hand side dx = f(x) at the held command u and, if jac != NULL, its
+ * analytic Jacobian jac[i][j] = d f_i / d x_j (one-sided at the kinks of the
+ * valve edges, the check valves, the spool clamp and the end stops). */
+static void derivatives_jac(const HydraulicJoint *m, double u, const double *x, double *dx,
+                            double jac[NX][NX]) {
     const double r = arm(m), kv = m->Q_rated / sqrt(m->dp_rated);
     const double theta = x[TH], omega = x[OM], pa = x[PA], pb = x[PB];
     const double s = clamp(x[SP], -1.0, 1.0);
     /* piston position and chamber volumes; the floor only guards against a
      * piston driven far into an end stop, never reached in normal use */
     const double xp = r * (theta - m->theta_min), len = r * (m->theta_max - m->theta_min);
-    const double va = fmax(m->V_dead_a + m->A_a * xp, 0.1 * m->V_dead_a);
-    const double vb = fmax(m->V_dead_b + m->A_b * (len - xp), 0.1 * m->V_dead_b);
+    const double va_raw = m->V_dead_a + m->A_a * xp, vb_raw = m->V_dead_b + m->A_b * (len - xp);
+    const double va = fmax(va_raw, 0.1 * m->V_dead_a);
+    const double vb = fmax(vb_raw, 0.1 * m->V_dead_b);
     const double xdot = r * omega;
 
     /* critical-centre four-way valve: s > 0 opens P->A and B->T */
     const double o_pa = pos(s) + m->o_leak, o_at = pos(-s) + m->o_leak;
     const double o_pb = pos(-s) + m->o_leak, o_bt = pos(s) + m->o_leak;
+    double d_pa = 0.0, d_at = 0.0, d_pb = 0.0, d_bt = 0.0; /* orifice slopes, for the Jacobian */
+    const double f_pa = jac ? orifice_slope(m->p_s - pa, m->dp_lam, &d_pa) : orifice(m->p_s - pa, m->dp_lam);
+    const double f_at = jac ? orifice_slope(pa - m->p_t, m->dp_lam, &d_at) : orifice(pa - m->p_t, m->dp_lam);
+    const double f_pb = jac ? orifice_slope(m->p_s - pb, m->dp_lam, &d_pb) : orifice(m->p_s - pb, m->dp_lam);
+    const double f_bt = jac ? orifice_slope(pb - m->p_t, m->dp_lam, &d_bt) : orifice(pb - m->p_t, m->dp_lam);
     const double q_leak = m->C_leak * (pa - pb);
-    const double qa = kv * (o_pa * orifice(m->p_s - pa, m->dp_lam) - o_at * orifice(pa - m->p_t, m->dp_lam))
+    const double qa = kv * (o_pa * f_pa - o_at * f_at)
                       - q_leak + m->K_check * (pos(m->p_t - pa) - pos(pa - m->p_s));
-    const double qb = kv * (o_pb * orifice(m->p_s - pb, m->dp_lam) - o_bt * orifice(pb - m->p_t, m->dp_lam))
+    const double qb = kv * (o_pb * f_pb - o_bt * f_bt)
                       + q_leak + m->K_check * (pos(m->p_t - pb) - pos(pb - m->p_s));
 
+    const double th_w = tanh(omega / m->omega_coulomb);
     double tau = r * (m->A_a * pa - m->A_b * pb) + gravity(m, theta) - m->b_visc * omega
-                 - m->tau_coulomb * tanh(omega / m->omega_coulomb);
-    if (theta > m->theta_max)
-        tau += fmin(0.0, -m->k_stop * (theta - m->theta_max) - m->d_stop * omega);
-    else if (theta < m->theta_min)
-        tau += fmax(0.0, -m->k_stop * (theta - m->theta_min) - m->d_stop * omega);
+                 - m->tau_coulomb * th_w;
+    double stop_k = 0.0, stop_d = 0.0; /* d tau_stop / d theta, d omega while pushing */
+    if (theta > m->theta_max) {
+        const double ts = -m->k_stop * (theta - m->theta_max) - m->d_stop * omega;
+        if (ts < 0.0) { tau += ts; stop_k = m->k_stop; stop_d = m->d_stop; }
+    } else if (theta < m->theta_min) {
+        const double ts = -m->k_stop * (theta - m->theta_min) - m->d_stop * omega;
+        if (ts > 0.0) { tau += ts; stop_k = m->k_stop; stop_d = m->d_stop; }
+    }
 
     const double wv = 2.0 * PI * m->f_valve;
     dx[TH] = omega;
@@ -205,6 +230,42 @@ static void derivatives(const HydraulicJoint *m, double u, const double *x, doub
     dx[PB] = m->beta / vb * (qb + m->A_b * xdot);
     dx[SP] = x[SV];
     dx[SV] = wv * wv * (u - x[SP]) - 2.0 * m->zeta_valve * wv * x[SV];
+    if (jac == NULL) return;
+
+    memset(jac, 0, sizeof(double) * NX * NX);
+    const double dgrav = m->linear != 0.0 ? 0.0 : -m->tau_g * cos(theta - m->theta_down);
+    jac[TH][OM] = 1.0;
+    jac[OM][TH] = (dgrav - stop_k) / m->J;
+    jac[OM][OM] = (-m->b_visc - m->tau_coulomb / m->omega_coulomb * (1.0 - th_w * th_w) - stop_d) / m->J;
+    jac[OM][PA] = r * m->A_a / m->J;
+    jac[OM][PB] = -r * m->A_b / m->J;
+
+    const double dva = va_raw > 0.1 * m->V_dead_a ? m->A_a * r : 0.0;  /* dV_a/dtheta */
+    const double dvb = vb_raw > 0.1 * m->V_dead_b ? -m->A_b * r : 0.0;
+    const double sp = x[SP] > 0.0 && x[SP] < 1.0 ? 1.0 : 0.0;   /* d pos(s)/dx_SP */
+    const double sn = x[SP] < 0.0 && x[SP] > -1.0 ? 1.0 : 0.0;  /* d pos(-s)/d(-x_SP) */
+    const double chk_a = (pa < m->p_t || pa > m->p_s) ? m->K_check : 0.0;
+    const double chk_b = (pb < m->p_t || pb > m->p_s) ? m->K_check : 0.0;
+    const double dqa_dpa = -kv * (o_pa * d_pa + o_at * d_at) - m->C_leak - chk_a;
+    const double dqb_dpb = -kv * (o_pb * d_pb + o_bt * d_bt) - m->C_leak - chk_b;
+    const double ga = m->beta / va, gb = m->beta / vb;
+    jac[PA][TH] = -dx[PA] / va * dva;
+    jac[PA][OM] = -ga * m->A_a * r;
+    jac[PA][PA] = ga * dqa_dpa;
+    jac[PA][PB] = ga * m->C_leak;
+    jac[PA][SP] = ga * kv * (sp * f_pa + sn * f_at);
+    jac[PB][TH] = -dx[PB] / vb * dvb;
+    jac[PB][OM] = gb * m->A_b * r;
+    jac[PB][PA] = gb * m->C_leak;
+    jac[PB][PB] = gb * dqb_dpb;
+    jac[PB][SP] = -gb * kv * (sn * f_pb + sp * f_bt);
+    jac[SP][SV] = 1.0;
+    jac[SV][SP] = -wv * wv;
+    jac[SV][SV] = -2.0 * m->zeta_valve * wv;
+}
+
+static void derivatives(const HydraulicJoint *m, double u, const double *x, double *dx) {
+    derivatives_jac(m, u, x, dx, NULL);
 }
 
 static void rk4(const HydraulicJoint *m, double u, double *x, double h) {
@@ -218,6 +279,184 @@ static void rk4(const HydraulicJoint *m, double u, double *x, double h) {
     for (i = 0; i < NX; i++) y[i] = x[i] + h * k3[i];
     derivatives(m, u, y, k4);
     for (i = 0; i < NX; i++) x[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+}
+
+/* ---- linearly implicit integrator: Rodas3 ----
+ *
+ * Rosenbrock method of Sandu et al. (1997), "Benchmarking stiff ODE solvers
+ * for atmospheric chemistry problems II: Rosenbrock solvers", Atmos. Environ.
+ * 31(20) 3459-3472, table of Rodas3; general form and order/stability theory
+ * in Hairer & Wanner, Solving ODEs II, 2nd ed., sec. IV.7 (eq. 7.4 and the
+ * transformed variables of eq. 7.25). Four stages, three evaluations of f, one
+ * Jacobian and one factorization per substep; order 3, L-stable and stiffly
+ * accurate, so the chamber-pressure pole (|lambda| up to ~1e5 1/s) and the
+ * sticking tanh friction are damped at any substep instead of bounding it.
+ * Stage i solves (I/(gamma h) - J) K_i = f(x + sum_j a_ij K_j) + sum_j c_ij/h K_j,
+ * the step is x + sum_i m_i K_i (KPP form of the method). */
+/* Coarsest substep initialize accepts for Rodas3: twice the reaches on the
+ * oscillatory modes that substep.py::stable_substep keeps (0.55 and 1.0). */
+#define RODAS_REACH_MECH 1.1
+#define RODAS_REACH_VALVE 2.0
+/* Local error tolerance of Rodas3's step control, as a fraction of each
+ * state's range (theta range, rated speed, p_s - p_t, full spool stroke). */
+#ifndef RODAS_TOL
+#define RODAS_TOL 1e-4
+#endif
+/* The iteration matrix W = I/(gamma h) - J is block triangular: the spool
+ * rows (s, s') depend on nothing else, and the theta row is just
+ * g k_theta - k_omega = b_theta (g = 1/(gamma h)). So the spool 2x2 is
+ * solved in closed form, theta is eliminated, and what is left is a dense
+ * 3x3 in (omega, p_a, p_b), factored by Gaussian elimination with partial
+ * pivoting (the pressure rows carry entries ~1e9 times those of the omega
+ * row, hence the pivoting). */
+#define NR 3 /* reduced block: omega, p_a, p_b */
+
+typedef struct {
+    double a[NR][NR];   /* LU factors of the reduced block (unit L below the diagonal) */
+    double inv_diag[NR];
+    int piv[NR];
+    double e[NR];       /* W[i][theta] / g: how theta's elimination feeds row i */
+    double c_sp[NR];    /* W[i][spool]: the spool's coupling into row i */
+    double g;
+    double s11, s12, s21, s22, inv_sdet; /* the 2x2 spool block */
+} ros_matrix;
+
+static int ros_factor(ros_matrix *w, const double jac[NX][NX], double g) {
+    static const int row[NR] = {OM, PA, PB};
+    w->g = g;
+    for (int i = 0; i < NR; i++) {
+        const int ri = row[i];
+        for (int j = 0; j < NR; j++) w->a[i][j] = (ri == row[j] ? g : 0.0) - jac[ri][row[j]];
+        w->e[i] = -jac[ri][TH] / g;
+        w->a[i][0] += w->e[i];  /* k_theta = (b_theta + k_omega) / g */
+        w->c_sp[i] = -jac[ri][SP];
+    }
+    for (int k = 0; k < NR; k++) {
+        int p = k;
+        for (int i = k + 1; i < NR; i++)
+            if (fabs(w->a[i][k]) > fabs(w->a[p][k])) p = i;
+        if (w->a[p][k] == 0.0 || !isfinite(w->a[p][k])) return 1;
+        w->piv[k] = p;
+        if (p != k)
+            for (int j = 0; j < NR; j++) { double t = w->a[k][j]; w->a[k][j] = w->a[p][j]; w->a[p][j] = t; }
+        w->inv_diag[k] = 1.0 / w->a[k][k];
+        for (int i = k + 1; i < NR; i++) {
+            const double l = w->a[i][k] * w->inv_diag[k];
+            w->a[i][k] = l;
+            for (int j = k + 1; j < NR; j++) w->a[i][j] -= l * w->a[k][j];
+        }
+    }
+    w->s11 = g - jac[SP][SP]; w->s12 = -jac[SP][SV];
+    w->s21 = -jac[SV][SP];    w->s22 = g - jac[SV][SV];
+    const double det = w->s11 * w->s22 - w->s12 * w->s21;
+    if (det == 0.0 || !isfinite(det)) return 1;
+    w->inv_sdet = 1.0 / det;
+    return 0;
+}
+
+/* Solves W k = b in place. */
+static void ros_solve(const ros_matrix *w, double *b) {
+    const double k_sp = (w->s22 * b[SP] - w->s12 * b[SV]) * w->inv_sdet;
+    const double k_sv = (w->s11 * b[SV] - w->s21 * b[SP]) * w->inv_sdet;
+    double y[NR] = {b[OM], b[PA], b[PB]};
+    for (int i = 0; i < NR; i++) y[i] -= w->c_sp[i] * k_sp + w->e[i] * b[TH];
+    /* whole rows (multipliers included) were swapped, so P A = L U: permute first */
+    for (int k = 0; k < NR; k++)
+        if (w->piv[k] != k) { double t = y[k]; y[k] = y[w->piv[k]]; y[w->piv[k]] = t; }
+    for (int k = 0; k < NR; k++)
+        for (int i = k + 1; i < NR; i++) y[i] -= w->a[i][k] * y[k];
+    for (int k = NR - 1; k >= 0; k--) {
+        for (int j = k + 1; j < NR; j++) y[k] -= w->a[k][j] * y[j];
+        y[k] *= w->inv_diag[k];
+    }
+    b[TH] = (b[TH] + y[0]) / w->g;
+    b[OM] = y[0];
+    b[PA] = y[1];
+    b[PB] = y[2];
+    b[SP] = k_sp;
+    b[SV] = k_sv;
+}
+
+/* One Rodas3 substep of h s from x (overwritten). *err = RMS over the state
+ * of the embedded error estimate (the difference to the embedded second-order
+ * solution, which is K4 for Rodas3) scaled by tol_scale[i]. */
+static int rodas3(const HydraulicJoint *m, double u, double *x, double h, const double *tol_scale,
+                  double *err) {
+    static const double gamma = 0.5;
+    double f0[NX], jac[NX][NX], k1[NX], k2[NX], k3[NX], k4[NX], y[NX];
+    ros_matrix w;
+    int i;
+    const double ih = 1.0 / h;
+    derivatives_jac(m, u, x, f0, jac);
+    if (ros_factor(&w, (const double(*)[NX])jac, 1.0 / (gamma * h))) return 1;
+    /* stage 1 */
+    memcpy(k1, f0, sizeof k1);
+    ros_solve(&w, k1);
+    /* stage 2: a21 = 0, so f is the same; c21 = 4 */
+    for (i = 0; i < NX; i++) k2[i] = f0[i] + 4.0 * ih * k1[i];
+    ros_solve(&w, k2);
+    /* stage 3: y = x + 2 k1; c31 = 1, c32 = -1 */
+    for (i = 0; i < NX; i++) y[i] = x[i] + 2.0 * k1[i];
+    derivatives(m, u, y, k3);
+    for (i = 0; i < NX; i++) k3[i] += ih * (k1[i] - k2[i]);
+    ros_solve(&w, k3);
+    /* stage 4: y = x + 2 k1 + k3; c41 = 1, c42 = -1, c43 = -8/3 */
+    for (i = 0; i < NX; i++) y[i] = x[i] + 2.0 * k1[i] + k3[i];
+    derivatives(m, u, y, k4);
+    for (i = 0; i < NX; i++) k4[i] += ih * (k1[i] - k2[i] - 8.0 / 3.0 * k3[i]);
+    ros_solve(&w, k4);
+    /* m = (2, 0, 1, 1); embedded solution m_hat = m - (0, 0, 0, 1) */
+    double e2 = 0.0;
+    for (i = 0; i < NX; i++) {
+        x[i] += 2.0 * k1[i] + k3[i] + k4[i];
+        e2 += (k4[i] / tol_scale[i]) * (k4[i] / tol_scale[i]);
+    }
+    *err = sqrt(e2 / NX);
+    return 0;
+}
+
+#ifdef HJ_COUNT_SUBSTEPS
+long hj_substeps; /* Rodas3 substeps tried, counted for the bench harness only */
+#endif
+
+/* Rodas3 over one communication step dt: equal substeps of h (the rule,
+ * h_int) wherever the embedded error estimate is within tolerance; where it
+ * is not - the check valves opening, a spool crossing the critical centre,
+ * an end-stop impact, i.e. kinks of the right-hand side the linearization
+ * does not see - the substep is cut (standard controller, Hairer & Wanner II
+ * sec. IV.8, exponent 1/3 for the order-2 estimate) and grown back to h.
+ * Deterministic, so reset and FMU state still repeat bit for bit. */
+static int rodas3_step(const HydraulicJoint *m, double u, double *x, double dt, double h) {
+    const double r = arm(m);
+    const double speed = m->Q_rated * sqrt(0.5 * (m->p_s - m->p_t) / m->dp_rated) / (m->A_a * r);
+    /* error scales: a fraction RODAS_TOL of each state's natural range */
+    const double tol_scale[NX] = {
+        RODAS_TOL * (m->theta_max - m->theta_min), RODAS_TOL * speed,
+        RODAS_TOL * (m->p_s - m->p_t), RODAS_TOL * (m->p_s - m->p_t),
+        RODAS_TOL, RODAS_TOL * 2.0 * PI * m->f_valve};
+    const double h_min = 1e-4 * h;
+    double done = 0.0, hh = h, y[NX], err;
+    int tries = 0;
+    while (dt - done > 1e-9 * dt) {
+        if (hh > dt - done) hh = dt - done;
+        memcpy(y, x, sizeof y);
+#ifdef HJ_COUNT_SUBSTEPS
+        hj_substeps++;
+#endif
+        const int bad = rodas3(m, u, y, hh, tol_scale, &err) || !isfinite(err);
+        if (++tries > 100000) return 1;
+        if (!bad && (err <= 1.0 || hh <= h_min)) {
+            memcpy(x, y, sizeof y);
+            done += hh;
+            /* back towards h after a cut, but never beyond it */
+            if (hh < h) hh = fmin(h, hh * (err > 0.0 ? fmin(4.0, 0.9 * pow(err, -1.0 / 3.0)) : 4.0));
+        } else {
+            if (bad && hh <= h_min) return 1;
+            hh *= bad ? 0.25 : fmax(0.2, 0.9 * pow(err, -1.0 / 3.0));
+            if (hh < h_min) hh = h_min;
+        }
+    }
+    return 0;
 }
 
 static void draw_noise(HydraulicJoint *m) {
@@ -305,9 +544,8 @@ static int initialize(void *data, const ilc_logger *log) {
     if (m->seed != floor(m->seed) || m->seed > 9007199254740992.0)
         FAIL("HydraulicJoint: parameter seed = %g must be an integer in [0, 2^53]", m->seed);
 
-    /* Explicit RK4 is stable for real eigenvalues down to about -2.78/h and
-     * imaginary ones up to 2.83/h; refuse parameter sets whose fastest modes
-     * would leave that region rather than produce garbage or NaN later. */
+    if (m->integrator != 0.0 && m->integrator != 1.0)
+        FAIL("HydraulicJoint: parameter integrator = %g must be 0 (RK4) or 1 (Rodas3)", m->integrator);
     {
         const double h = m->h_int, ra = arm(m), kv = m->Q_rated / sqrt(m->dp_rated);
         const double vmin = fmin(m->V_dead_a, m->V_dead_b);
@@ -318,18 +556,37 @@ static int initialize(void *data, const ilc_logger *log) {
         const double w_mech = sqrt((k_hyd + m->k_stop) / m->J);
         const double lam_damp = (m->b_visc + m->d_stop + m->tau_coulomb / m->omega_coulomb) / m->J;
         const double w_valve = 2.0 * PI * m->f_valve * (m->zeta_valve + 1.0);
-        if ((lam_orf + lam_chk + lam_leak) * h > 2.5)
-            FAIL("HydraulicJoint: h_int = %g s too large for the pressure dynamics (beta/V_dead*(K_check + "
-                 "orifice slope Q_rated/sqrt(dp_rated*dp_lam)) = %g 1/s); lower h_int, K_check or raise dp_lam",
-                 h, lam_orf + lam_chk + lam_leak);
-        if (w_mech * h > 2.5)
-            FAIL("HydraulicJoint: h_int = %g s too large for the mechanical mode sqrt((k_stop + hydraulic "
-                 "stiffness)/J) = %g rad/s; lower h_int or k_stop, or check J", h, w_mech);
-        if (lam_damp * h > 2.5)
-            FAIL("HydraulicJoint: h_int = %g s too large for the damping (b_visc + d_stop + "
-                 "tau_coulomb/omega_coulomb)/J = %g 1/s; lower h_int or raise omega_coulomb", h, lam_damp);
-        if (w_valve * h > 2.5)
-            FAIL("HydraulicJoint: h_int = %g s too large for the spool dynamics (f_valve = %g Hz)", h, m->f_valve);
+        if (m->integrator == 0.0) {
+            /* Explicit RK4 is stable for real eigenvalues down to about -2.78/h
+             * and imaginary ones up to 2.83/h; refuse parameter sets whose
+             * fastest modes would leave that region rather than produce
+             * garbage or NaN later. */
+            if ((lam_orf + lam_chk + lam_leak) * h > 2.5)
+                FAIL("HydraulicJoint: h_int = %g s too large for the pressure dynamics (beta/V_dead*(K_check + "
+                     "orifice slope Q_rated/sqrt(dp_rated*dp_lam)) = %g 1/s); lower h_int, K_check or raise dp_lam",
+                     h, lam_orf + lam_chk + lam_leak);
+            if (w_mech * h > 2.5)
+                FAIL("HydraulicJoint: h_int = %g s too large for the mechanical mode sqrt((k_stop + hydraulic "
+                     "stiffness)/J) = %g rad/s; lower h_int or k_stop, or check J", h, w_mech);
+            if (lam_damp * h > 2.5)
+                FAIL("HydraulicJoint: h_int = %g s too large for the damping (b_visc + d_stop + "
+                     "tau_coulomb/omega_coulomb)/J = %g 1/s; lower h_int or raise omega_coulomb", h, lam_damp);
+            if (w_valve * h > 2.5)
+                FAIL("HydraulicJoint: h_int = %g s too large for the spool dynamics (f_valve = %g Hz)", h, m->f_valve);
+        } else {
+            /* Rodas3 is L-stable: the real pressure and friction poles never
+             * bound h. What must be resolved for accuracy are the oscillatory
+             * modes, the hydraulic/end-stop resonance and the spool; refuse a
+             * substep that would integrate them with a large phase error. */
+            if (w_mech * h > RODAS_REACH_MECH)
+                FAIL("HydraulicJoint: h_int = %g s too coarse for the mechanical mode sqrt((k_stop + hydraulic "
+                     "stiffness)/J) = %g rad/s (Rodas3 needs h_int <= %g/that); lower h_int",
+                     h, w_mech, RODAS_REACH_MECH);
+            if (w_valve * h > RODAS_REACH_VALVE)
+                FAIL("HydraulicJoint: h_int = %g s too coarse for the spool dynamics 2 pi f_valve (1 + zeta_valve) "
+                     "= %g 1/s (f_valve = %g Hz; Rodas3 needs h_int <= %g/that); lower h_int",
+                     h, w_valve, m->f_valve, RODAS_REACH_VALVE);
+        }
     }
 
     /* Start holding the load: chamber pressures around mid-supply whose piston
@@ -365,7 +622,15 @@ static int step(void *data, double t, double dt, const ilc_logger *log) {
     const double h = dt / (double)nsub;
     double x[NX];
     memcpy(x, m->x, sizeof x);
-    for (long k = 0; k < nsub; k++) rk4(m, u, x, h);
+    if (m->integrator == 0.0) {
+        for (long k = 0; k < nsub; k++) rk4(m, u, x, h);
+    } else {
+        if (rodas3_step(m, u, x, dt, h)) {
+            log->log(log->env, 2, "HydraulicJoint: non-finite state in Rodas3 at t = %g s (the step "
+                     "could not be integrated even with substeps of %g s)", t, 1e-4 * h);
+            return 1;
+        }
+    }
     for (int i = 0; i < NX; i++) {
         if (!isfinite(x[i])) {
             log->log(log->env, 2,

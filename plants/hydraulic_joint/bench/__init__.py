@@ -1,0 +1,1 @@
+"""Cost/accuracy measurement of the HydraulicJoint integrators (not run by the tests)."""
