@@ -105,7 +105,7 @@ def run_campaign(scenario: Scenario, rundir: RunDir, *, system: System | None = 
     own_system = system is None
     t0 = time.monotonic()
     rundir.create()
-    system = system or System(scenario)
+    system = system or System(scenario, log_dir=rundir.path / "logs")
     try:
         if not (resume and (rundir.path / "manifest.json").is_file()):
             seeds = {n: derive_seed(scenario.seed, n) for n in system.wiring.instances}
@@ -297,7 +297,7 @@ class StageContext:
         return self.stage.settings
 
     def build_system(self, scenario: Scenario | None = None) -> System:
-        return System(scenario or self.scenario)
+        return System(scenario or self.scenario, log_dir=self.rundir.path / "logs")
 
     def run_trial(self, system: System, index: int = 0, tables: dict | None = None,
                   of: int | None = None) -> TrialResult:

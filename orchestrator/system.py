@@ -91,14 +91,19 @@ class System:
     scenario : Scenario
         Loaded with :func:`orchestrator.scenario.load_scenario` (the wiring
         is checked here again if it was not).
+    log_dir : path-like, optional
+        Folder for the worker logs of ``isolate: true`` units
+        (``<unit>.worker.log``); a temporary folder when None.
 
     Examples
     --------
     See ``orchestrator/README.md``; tests build systems from mock units.
     """
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, log_dir=None):
         self.scenario = scenario
+        #: where out-of-process units write their worker logs (a run directory's logs/)
+        self.log_dir = log_dir
         w = scenario.wiring
         if w is None:
             probs = Problems(str(scenario.path))
@@ -270,7 +275,7 @@ class System:
         if spec.python is not None:
             unit = inst.iface.factory(**spec.settings)
         else:
-            unit = vendor_unit(spec, name, params)
+            unit = vendor_unit(spec, name, params, log_dir=self.log_dir)
         unit.setup(params, derive_seed(self.scenario.seed, name))
         return unit
 
@@ -332,6 +337,15 @@ class System:
             self.signals[:] = self._initial_signals
             self.engine = Engine(self.program)
         self.engine.reset_counters()
+
+    def finish(self) -> None:
+        """End of a trial: units with a ``finish()`` (out-of-process units, whose
+        last step runs with no later exchange) complete it now, so a failure in
+        the last step raises :class:`~orchestrator.protocol.UnitError` for this trial."""
+        for unit in self.units.values():
+            fin = getattr(unit, "finish", None)
+            if callable(fin):
+                fin()
 
     def fmu_files(self) -> dict[str, str]:
         """Scenario unit -> FMU path (for the manifest)."""

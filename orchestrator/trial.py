@@ -104,6 +104,7 @@ def run_trial(system, index: int = 0, tables: dict | None = None, progress=None)
             k = stop
             if progress is not None:
                 progress(k / n)
+        system.finish()          # the last step of out-of-process units reports here
     except UnitError as e:
         error = e
     return collect(system, index, error, k)

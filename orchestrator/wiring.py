@@ -215,10 +215,16 @@ def _raw_start(v) -> float | None:
         return None
 
 
-def vendor_unit(spec: UnitSpec, instance_name: str, parameters: dict | None = None):
+def vendor_unit(spec: UnitSpec, instance_name: str, parameters: dict | None = None,
+                log_dir=None):
     """A model-exchange or out-of-process unit from orchestrator.vendor.
 
-    Their parameters are FMU variable names in the FMU's own units.
+    ``isolate: true`` gives an :class:`~orchestrator.vendor.isolated.IsolatedFmuUnit`
+    (``kind: model_exchange`` -> ``"ME"``; otherwise co-simulation if the FMU
+    has it), whose worker
+    log goes to ``log_dir`` (the run directory's ``logs/``; a temporary
+    folder when None). Parameters are FMU variable names in the FMU's own
+    units, or port-map names in SI.
     """
     path = fmu_path(spec)
     where = f"{spec.port_map_loc} units.{spec.name}.port_map"
@@ -234,7 +240,8 @@ def vendor_unit(spec: UnitSpec, instance_name: str, parameters: dict | None = No
                              "yet") from None
         return IsolatedFmuUnit(path, spec.rate, parameters or {}, pmap or None,
                                timeout_s=spec.timeout_s or 10.0, name=instance_name,
-                               kind="ME" if spec.kind == "model_exchange" else None)
+                               kind="ME" if spec.kind == "model_exchange" else None,
+                               log_dir=log_dir)
     try:
         from .vendor.model_exchange import ModelExchangeUnit
     except ImportError:

@@ -116,6 +116,7 @@ def test_campaign_survives_a_crashing_or_hanging_unit(faulty_fmus, tmp_path, var
     summary = json.loads((run / "summary.json").read_text())
     assert [t["status"] for t in summary["trials"]] == ["ok", "failed"]
     assert summary["stopped_because"] == "failed"
+    assert "t=0.1:" in (run / "logs" / "valve.worker.log").read_text()   # the worker log stays with the run
     with h5py.File(run / "trials" / "trial_000.h5") as f:    # the finished trial is intact
         y = f["signals/valve.y"][:]
     assert y[-1] == pytest.approx(0.199, rel=1e-9)          # y' = u = 1 for 0.199 s

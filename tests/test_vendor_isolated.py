@@ -86,3 +86,68 @@ def test_isolated_vendor_model_exchange(vendor_fmus):
     b = run_loop({"p": (me, Fraction(1000))}, *args)
     iso.close()
     assert np.array_equal(a, b) and np.ptp(a) > 0.1
+
+
+SCEN = """\
+name: isolated_in_a_scenario
+duration_s: {duration}
+units:
+  {unit}
+sources:
+  cmd: {{file: u.csv, rate: 1000, ports: {{u: u}}}}
+connections:
+  - cmd.u -> {dst}
+record:
+  r: {{rate: 1000, signals: [{rec}]}}
+"""
+
+
+def _scenario(tmp_path, unit: str, dst: str, rec: str, duration: float, u: float):
+    (tmp_path / "u.csv").write_text("u\n" + f"{u}\n" * (int(duration * 1000) + 1))
+    path = tmp_path / "s.yaml"
+    path.write_text(SCEN.format(duration=duration, unit=unit, dst=dst, rec=rec))
+    from orchestrator.scenario import load_scenario
+    return load_scenario(path)
+
+
+def test_crash_in_the_last_step_fails_that_trial(faulty_fmus, tmp_path):
+    """The last step of a trial has no later exchange: the trial's end collects
+    it (System.finish), so the crash is this trial's, with its time and log,
+    and the worker log is in the System's log_dir."""
+    from orchestrator.system import System
+    from orchestrator.trial import run_trial
+    unit = (f"valve: {{fmu: {faulty_fmus['Crashing']}, rate: 1000, isolate: true, timeout_s: 5,\n"
+            f"           parameters: {{fault_time: 0.099}}}}")
+    scen = _scenario(tmp_path, unit, "valve.u", "valve.y", 0.1, 1.0)
+    logs = tmp_path / "run" / "logs"
+    with System(scen, log_dir=logs) as system:
+        res = run_trial(system, 0)
+    assert res.status == "failed" and res.error.status == "crashed"
+    assert res.error.time == pytest.approx(0.099) and res.error.unit == "valve"
+    assert any("table lookup out of range" in ln for ln in res.error.log)
+    assert len(res.signals["valve.y"]) == 100                     # every step before it recorded
+    assert res.signals["valve.y"][-1] == pytest.approx(0.099, rel=1e-12)
+    assert "table lookup out of range" in (logs / "valve.worker.log").read_text()
+
+
+def test_isolated_model_exchange_from_the_scenario(vendor_fmus, tmp_path):
+    """kind: model_exchange + isolate: true -> IsolatedFmuUnit(kind="ME"): the
+    numbers of the in-process model-exchange unit."""
+    from orchestrator.system import System
+    from orchestrator.trial import run_trial
+    out = {}
+    for isolate in (False, True):
+        unit = (f"p: {{fmu: {vendor_fmus['Mass_Damper']}, rate: 1000, kind: model_exchange,\n"
+                f"       isolate: {str(isolate).lower()}, port_map: {{f: f, y: {{variable: y, unit: m}}}}}}")
+        d = tmp_path / str(isolate)
+        d.mkdir()
+        with System(_scenario(d, unit, "p.f", "p.y", 0.05, 100.0), log_dir=d / "logs") as system:
+            u = system.units["p"]
+            u = getattr(u, "_unit", u)
+            assert isinstance(u, IsolatedFmuUnit) == isolate
+            if isolate:
+                assert u.kind == "ME" and u.log_path.parent == d / "logs"
+            res = run_trial(system)
+        assert res.status == "ok", res.error
+        out[isolate] = res.signals["p.y"]
+    assert np.array_equal(out[True], out[False]) and np.ptp(out[True]) > 0.1
