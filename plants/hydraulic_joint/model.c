@@ -62,6 +62,8 @@ typedef struct {
         spool_out, force_true;
     /* state: theta, omega, p_a, p_b, s, s_dot */
     double x[6];
+    /* Rodas3 substep proposed by the step control for the next substep, s */
+    double h_next;
     /* sensor noise samples of the current communication step */
     double n_theta, n_force;
     uint64_t rng[4];
@@ -295,8 +297,12 @@ static void rk4(const HydraulicJoint *m, double u, double *x, double h) {
  * the step is x + sum_i m_i K_i (KPP form of the method). */
 /* Coarsest substep initialize accepts for Rodas3: twice the reaches on the
  * oscillatory modes that substep.py::stable_substep keeps (0.55 and 1.0). */
+#ifndef RODAS_REACH_MECH
 #define RODAS_REACH_MECH 1.1
+#endif
+#ifndef RODAS_REACH_VALVE
 #define RODAS_REACH_VALVE 2.0
+#endif
 /* Local error tolerance of Rodas3's step control, as a fraction of each
  * state's range (theta range, rated speed, p_s - p_t, full spool stroke). */
 #ifndef RODAS_TOL
@@ -314,31 +320,33 @@ static void rk4(const HydraulicJoint *m, double u, double *x, double h) {
 typedef struct {
     double a[NR][NR];   /* LU factors of the reduced block (unit L below the diagonal) */
     double inv_diag[NR];
-    int piv[NR];
+    int perm[NR];       /* row k of the factors is row perm[k] of the block */
     double e[NR];       /* W[i][theta] / g: how theta's elimination feeds row i */
     double c_sp[NR];    /* W[i][spool]: the spool's coupling into row i */
-    double g;
+    double inv_g;
     double s11, s12, s21, s22, inv_sdet; /* the 2x2 spool block */
 } ros_matrix;
 
 static int ros_factor(ros_matrix *w, const double jac[NX][NX], double g) {
     static const int row[NR] = {OM, PA, PB};
-    w->g = g;
+    w->inv_g = 1.0 / g;
     for (int i = 0; i < NR; i++) {
         const int ri = row[i];
         for (int j = 0; j < NR; j++) w->a[i][j] = (ri == row[j] ? g : 0.0) - jac[ri][row[j]];
-        w->e[i] = -jac[ri][TH] / g;
+        w->e[i] = -jac[ri][TH] * w->inv_g;
         w->a[i][0] += w->e[i];  /* k_theta = (b_theta + k_omega) / g */
         w->c_sp[i] = -jac[ri][SP];
     }
+    for (int k = 0; k < NR; k++) w->perm[k] = k;
     for (int k = 0; k < NR; k++) {
         int p = k;
         for (int i = k + 1; i < NR; i++)
             if (fabs(w->a[i][k]) > fabs(w->a[p][k])) p = i;
         if (w->a[p][k] == 0.0 || !isfinite(w->a[p][k])) return 1;
-        w->piv[k] = p;
-        if (p != k)
+        if (p != k) {
             for (int j = 0; j < NR; j++) { double t = w->a[k][j]; w->a[k][j] = w->a[p][j]; w->a[p][j] = t; }
+            const int t = w->perm[k]; w->perm[k] = w->perm[p]; w->perm[p] = t;
+        }
         w->inv_diag[k] = 1.0 / w->a[k][k];
         for (int i = k + 1; i < NR; i++) {
             const double l = w->a[i][k] * w->inv_diag[k];
@@ -355,31 +363,28 @@ static int ros_factor(ros_matrix *w, const double jac[NX][NX], double g) {
 }
 
 /* Solves W k = b in place. */
-static void ros_solve(const ros_matrix *w, double *b) {
+static inline void ros_solve(const ros_matrix *w, double *b) {
     const double k_sp = (w->s22 * b[SP] - w->s12 * b[SV]) * w->inv_sdet;
     const double k_sv = (w->s11 * b[SV] - w->s21 * b[SP]) * w->inv_sdet;
-    double y[NR] = {b[OM], b[PA], b[PB]};
-    for (int i = 0; i < NR; i++) y[i] -= w->c_sp[i] * k_sp + w->e[i] * b[TH];
-    /* whole rows (multipliers included) were swapped, so P A = L U: permute first */
-    for (int k = 0; k < NR; k++)
-        if (w->piv[k] != k) { double t = y[k]; y[k] = y[w->piv[k]]; y[w->piv[k]] = t; }
-    for (int k = 0; k < NR; k++)
-        for (int i = k + 1; i < NR; i++) y[i] -= w->a[i][k] * y[k];
-    for (int k = NR - 1; k >= 0; k--) {
-        for (int j = k + 1; j < NR; j++) y[k] -= w->a[k][j] * y[j];
-        y[k] *= w->inv_diag[k];
-    }
-    b[TH] = (b[TH] + y[0]) / w->g;
-    b[OM] = y[0];
-    b[PA] = y[1];
-    b[PB] = y[2];
+    const double r[NR] = {b[OM] - w->c_sp[0] * k_sp - w->e[0] * b[TH],
+                          b[PA] - w->c_sp[1] * k_sp - w->e[1] * b[TH],
+                          b[PB] - w->c_sp[2] * k_sp - w->e[2] * b[TH]};
+    const double(*a)[NR] = w->a;
+    /* P A = L U (whole rows were swapped): gather, then the two triangles */
+    double y0 = r[w->perm[0]], y1 = r[w->perm[1]], y2 = r[w->perm[2]];
+    y1 -= a[1][0] * y0;
+    y2 -= a[2][0] * y0 + a[2][1] * y1;
+    y2 *= w->inv_diag[2];
+    y1 = (y1 - a[1][2] * y2) * w->inv_diag[1];
+    y0 = (y0 - a[0][1] * y1 - a[0][2] * y2) * w->inv_diag[0];
+    b[TH] = (b[TH] + y0) * w->inv_g;
+    b[OM] = y0;
+    b[PA] = y1;
+    b[PB] = y2;
     b[SP] = k_sp;
     b[SV] = k_sv;
 }
 
-/* One Rodas3 substep of h s from x (overwritten). *err = RMS over the state
- * of the embedded error estimate (the difference to the embedded second-order
- * solution, which is K4 for Rodas3) scaled by tol_scale[i]. */
 static int rodas3(const HydraulicJoint *m, double u, double *x, double h, const double *tol_scale,
                   double *err) {
     static const double gamma = 0.5;
@@ -426,7 +431,7 @@ long hj_substeps; /* Rodas3 substeps tried, counted for the bench harness only *
  * does not see - the substep is cut (standard controller, Hairer & Wanner II
  * sec. IV.8, exponent 1/3 for the order-2 estimate) and grown back to h.
  * Deterministic, so reset and FMU state still repeat bit for bit. */
-static int rodas3_step(const HydraulicJoint *m, double u, double *x, double dt, double h) {
+static int rodas3_step(HydraulicJoint *m, double u, double *x, double dt, double h) {
     const double r = arm(m);
     const double speed = m->Q_rated * sqrt(0.5 * (m->p_s - m->p_t) / m->dp_rated) / (m->A_a * r);
     /* error scales: a fraction RODAS_TOL of each state's natural range */
@@ -435,27 +440,27 @@ static int rodas3_step(const HydraulicJoint *m, double u, double *x, double dt, 
         RODAS_TOL * (m->p_s - m->p_t), RODAS_TOL * (m->p_s - m->p_t),
         RODAS_TOL, RODAS_TOL * 2.0 * PI * m->f_valve};
     const double h_min = 1e-4 * h;
-    double done = 0.0, hh = h, y[NX], err;
+    double done = 0.0, hh = fmin(h, m->h_next), y[NX], err;  /* hh: substep wanted next */
     int tries = 0;
     while (dt - done > 1e-9 * dt) {
-        if (hh > dt - done) hh = dt - done;
+        const double hs = fmin(hh, dt - done);  /* the last one ends on the communication point */
         memcpy(y, x, sizeof y);
 #ifdef HJ_COUNT_SUBSTEPS
         hj_substeps++;
 #endif
-        const int bad = rodas3(m, u, y, hh, tol_scale, &err) || !isfinite(err);
+        const int bad = rodas3(m, u, y, hs, tol_scale, &err) || !isfinite(err);
         if (++tries > 100000) return 1;
-        if (!bad && (err <= 1.0 || hh <= h_min)) {
+        if (!bad && (err <= 1.0 || hs <= h_min)) {
             memcpy(x, y, sizeof y);
-            done += hh;
+            done += hs;
             /* back towards h after a cut, but never beyond it */
-            if (hh < h) hh = fmin(h, hh * (err > 0.0 ? fmin(4.0, 0.9 * pow(err, -1.0 / 3.0)) : 4.0));
+            if (hh < h) hh = fmin(h, fmax(hh, hs * (err > 0.0 ? fmin(4.0, 0.9 * pow(err, -1.0 / 3.0)) : 4.0)));
         } else {
-            if (bad && hh <= h_min) return 1;
-            hh *= bad ? 0.25 : fmax(0.2, 0.9 * pow(err, -1.0 / 3.0));
-            if (hh < h_min) hh = h_min;
+            if (bad && hs <= h_min) return 1;
+            hh = fmax(h_min, hs * (bad ? 0.25 : fmax(0.2, 0.9 * pow(err, -1.0 / 3.0))));
         }
     }
+    m->h_next = hh;
     return 0;
 }
 
@@ -600,6 +605,7 @@ static int initialize(void *data, const ilc_logger *log) {
     m->x[PB] = clamp(pc - d, m->p_t, m->p_s);
     m->x[SP] = 0.0;
     m->x[SV] = 0.0;
+    m->h_next = m->h_int;
     rng_seed(m->rng, (uint64_t)m->seed);
     draw_noise(m);
     outputs(m);
