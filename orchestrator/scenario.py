@@ -214,6 +214,8 @@ class UnitSpec:
     settings: dict = field(default_factory=dict)
     port_map: object = None              # raw mapping, parsed by orchestrator.vendor
     port_map_loc: Loc | None = None
+    #: line of each port map entry (problems name the entry's own line)
+    port_map_lines: dict[str, int] = field(default_factory=dict)
     kind: str = "co_simulation"
     isolate: bool = False
     timeout_s: float | None = None
@@ -706,7 +708,10 @@ def _load_unit(name, node, base: Path, sets, probs: Problems, kp: str) -> UnitSp
                  isolate=bool(_get_plain(node, "isolate", False)),
                  timeout_s=_get_plain(node, "timeout_s"))
     if get(node, "port_map") is not None:
-        u.port_map_loc = _loc(probs, get(node, "port_map"))
+        pm_node = get(node, "port_map")
+        u.port_map_loc = _loc(probs, pm_node)
+        if isinstance(pm_node, yaml.MappingNode):
+            u.port_map_lines = {str(plain(k)): line_of(v) for k, v in pm_node.value}
     f = _get_plain(node, "fmu")
     if f is not None:
         u.fmu = (base / f).resolve()

@@ -257,9 +257,20 @@ def _unit_key(scen: Scenario, unit: str) -> str:
 def check_wiring(scen: Scenario, probs: Problems) -> Wiring | None:
     """Resolve and check the wiring; problems go to ``probs``; sets ``scen.wiring``."""
     ifaces: dict[str, UnitInterface] = {}
-    vendor_failed = _vendor_checks(scen, probs)
+    # units other than vendor FMU files first: their port units are what the
+    # vendor checks compare the vendor FMU's ports with
+    vendor = {n for n, s in scen.units.items() if s.fmu is not None and s.fmu.is_file()}
     for name, spec in scen.units.items():
-        if name in vendor_failed:
+        if name in vendor:
+            continue
+        try:
+            ifaces[name] = describe_unit(spec)
+        except Exception as e:  # noqa: BLE001 - any failure to load a unit is a scenario problem
+            probs.add(spec.loc.line, _unit_key(scen, name), f"cannot load {spec.source_text}: "
+                      f"{type(e).__name__}: {e}")
+    vendor_failed = _vendor_checks(scen, probs, ifaces)
+    for name, spec in scen.units.items():
+        if name not in vendor or name in vendor_failed:
             continue
         try:
             ifaces[name] = describe_unit(spec)
@@ -393,23 +404,58 @@ def check_wiring(scen: Scenario, probs: Problems) -> Wiring | None:
     return w
 
 
-def _used_ports(scen: Scenario, unit: str) -> tuple[set[str], set[str]]:
-    ins, outs = set(scen.units[unit].inputs), set()
+def _role_ports(scen: Scenario, unit: str, ifaces: dict[str, UnitInterface]
+                ) -> tuple[dict[str, str | None], dict[str, str | None]]:
+    """The ports the scenario uses on ``unit``, each with the SI unit the other
+    end of its connections has (None where nothing says: a source, a constant,
+    a recorder, a connection with a gain or ``unit_check: false``, a unit
+    string the vendor unit table does not read)."""
+    from .vendor.si_units import UnitError as SiUnitError, parse_unit
+
+    def si(iface, group, port):
+        ps = getattr(iface, group).get(port) if iface is not None else None
+        if ps is None or ps.unit in ("", "1", None):
+            return None
+        try:
+            parse_unit(ps.unit)
+        except SiUnitError:
+            return None
+        return ps.unit
+
+    def iface_of(name):
+        # a unit not described yet (another vendor FMU): its interface from the
+        # archive alone, best effort (its own check reports what is wrong with it)
+        if name not in ifaces and name in scen.units:
+            try:
+                ifaces[name] = describe_unit(scen.units[name])
+            except Exception:  # noqa: BLE001
+                ifaces[name] = None
+        return ifaces.get(name)
+
+    ins: dict[str, str | None] = {p: None for p in scen.units[unit].inputs}
+    outs: dict[str, str | None] = {}
     for c in scen.connections:
+        checked = c.unit_check and c.gain == 1.0
         if c.dst.unit == unit:
-            ins.add(c.dst.port)
+            u = si(iface_of(c.src.unit), "outputs", c.src.port) if checked else None
+            ins[c.dst.port] = ins.get(c.dst.port) or u
         if c.src.unit == unit:
-            outs.add(c.src.port)
+            u = si(iface_of(c.dst.unit), "inputs", c.dst.port) if checked else None
+            outs[c.src.port] = outs.get(c.src.port) or u
     for r in scen.record.values():
         for ep, _ in r.signals:
             if ep.unit == unit:
-                outs.add(ep.port)
+                outs.setdefault(ep.port, None)
     return ins, outs
 
 
-def _vendor_checks(scen: Scenario, probs: Problems) -> set[str]:
+def _vendor_checks(scen: Scenario, probs: Problems, ifaces: dict[str, UnitInterface]) -> set[str]:
     """:func:`orchestrator.vendor.check.check_fmu` on every ``fmu:`` unit against
-    the role the scenario gives it; returns the units with errors."""
+    the role the scenario gives it (the ports it uses, with the SI units of
+    the units at their other ends; its parameters; its rate); returns the
+    units with errors. Each problem is reported as ``file:line: key: message``
+    with the key from the vendor check (``units.plant.port_map.torque``) and
+    the line of that entry."""
     failed = set()
     units = [(n, s) for n, s in scen.units.items() if s.fmu is not None and s.fmu.is_file()]
     if not units:
@@ -419,28 +465,42 @@ def _vendor_checks(scen: Scenario, probs: Problems) -> set[str]:
         from .vendor.port_map import as_port_map
     except ImportError:
         return failed
+    known = dict(ifaces)          # plus vendor units described on the way (not kept)
     for name, spec in units:
-        ins, outs = _used_ports(scen, name)
+        key0 = f"units.{name}"
+
+        def line_of_key(key: str) -> int:
+            rest = key[len(key0) + 1:] if key.startswith(key0 + ".") else ""
+            head, _, tail = rest.partition(".")
+            port = tail.split(".")[0]
+            if head == "port_map":
+                return spec.port_map_lines.get(port) or (spec.port_map_loc or spec.loc).line
+            if head == "parameters" and port in spec.parameters:
+                return spec.parameters[port].loc.line
+            return spec.loc.line
+
+        ins, outs = _role_ports(scen, name, known)
         params = {p: float(pv.value) for p, pv in spec.parameters.items() if pv.column is None}
         try:
-            pmap = as_port_map(spec.port_map, f"{spec.port_map_loc} units.{name}.port_map") \
-                if spec.port_map else None
+            pmap = as_port_map(spec.port_map, f"{key0}.port_map") if spec.port_map else None
         except ValueError as e:
-            probs.add((spec.port_map_loc or spec.loc).line, f"units.{name}.port_map", str(e))
+            # the message starts with the key of the bad entry: "units.p.port_map.q: ..."
+            key, _, msg = str(e).partition(": ")
+            if not key.startswith(key0):
+                key, msg = f"{key0}.port_map", str(e)
+            probs.add(line_of_key(key), key, msg)
             failed.add(name)
             continue
-        role = FmuRole(inputs=sorted(ins), outputs=sorted(outs), parameters=params,
+        role = FmuRole(inputs=ins, outputs=outs, parameters=params,
                        rate=spec.rate, kinds=("ME",) if spec.kind == "model_exchange" else
-                       (("CS", "ME") if spec.isolate else ("CS",)), where="")
+                       (("CS", "ME") if spec.isolate else ("CS",)), where=key0)
         for p in check_fmu(spec.fmu, role, port_map=pmap):
+            key = str(p.where) or key0
             if getattr(p, "severity", "error") != "error":
-                scen.warnings.append(f"{spec.loc}: units.{name}: {p}")
+                scen.warnings.append(f"{spec.loc.file}:{line_of_key(key)}: {key}: warning: {p.message}")
                 continue
-            where = str(p.where).lstrip(".")
-            line = (spec.port_map_loc.line if where.startswith("port_map") and spec.port_map_loc
-                    else spec.loc.line)
             sugg = f" (the FMU offers: {', '.join(p.suggestions)})" if p.suggestions else ""
-            probs.add(line, f"units.{name}" + (f".{where}" if where else ""), p.message + sugg)
+            probs.add(line_of_key(key), key, p.message + sugg)
             failed.add(name)
     return failed
 

@@ -67,8 +67,12 @@ def test_cosim_check_wrong_causality(vendor_fmus, tmp_path):
 
 
 def test_cosim_check_incompatible_unit(vendor_fmus, tmp_path):
-    _check_fails(tmp_path, axis_scenario(tmp_path, vendor_fmus["Mass_Damper"], q_unit="deg"),
-                 "unit mismatch: 'plant.q'", "'ctrl.q' in rad")
+    # the vendor check compares the port with the unit at the connection's other end
+    # (ctrl.q, rad) and names the port-map entry by its own line: file:line: key: message
+    scen = axis_scenario(tmp_path, vendor_fmus["Mass_Damper"], q_unit="deg")
+    line = next(i for i, t in enumerate(scen.read_text().splitlines(), 1) if t.strip().startswith("q: {"))
+    _check_fails(tmp_path, scen, f"axis.yaml:{line}: units.plant.port_map.q: incompatible unit: "
+                 f"port 'q' is 'rad'")
 
 
 def test_cosim_check_missing_binary(vendor_fmus, tmp_path):

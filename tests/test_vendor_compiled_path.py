@@ -94,3 +94,24 @@ def test_fmu_in_mm_or_deg_gives_the_si_results(faulty_fmus, tmp_path, units, si,
     expect = -3.0 * 1e-3 * np.concatenate(([0.0], np.cumsum(u)[:-1]))
     assert np.allclose(got.signals["a.y"], expect, rtol=1e-12, atol=1e-15)
     assert got.signals["b.y"][-1] < -5e-3        # b integrates 4 a.y: it moved, downwards
+
+
+def test_unit_problem_names_the_entry_and_what_the_fmu_offers(faulty_fmus, tmp_path):
+    """A vendor output in degrees driving an SI input in m/s (no gain): the
+    vendor check knows the unit at the other end of the connection, reports
+    at the port-map entry's line as ``file:line: key: message`` (the key
+    once) and says what the FMU variable is in."""
+    from orchestrator.scenario import ScenarioError
+    vendor = relabel_units(faulty_fmus["Healthy"], tmp_path / "vendor.fmu", DEG)
+    text = SCENARIO.format(a=vendor, b=faulty_fmus["Healthy"]).replace(
+        "{from: a.y, to: b.u, gain: 4.0}", "a.y -> b.u")
+    (tmp_path / "u.csv").write_text("t,u\n0,1\n1,1\n")
+    path = tmp_path / "s.yaml"
+    path.write_text(text)
+    line = next(i for i, t in enumerate(text.splitlines(), 1) if t.strip().startswith("y: {"))
+    with pytest.raises(ScenarioError) as exc:
+        load_scenario(path)
+    msg = str(exc.value)
+    assert (f"s.yaml:{line}: units.a.port_map.y: incompatible unit: port 'y' is 'm/s'") in msg, msg
+    assert "(the FMU offers: y in deg)" in msg
+    assert msg.count("units.a.") == 1
