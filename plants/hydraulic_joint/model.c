@@ -29,11 +29,18 @@
  * K_check, which bounds the excursion to (piston flow)/K_check. No state is
  * clipped.
  *
- * Numerics: fixed-step classical RK4 with n = ceil(dt/h_int) equal substeps
- * per communication step; the stiffest mode is the chamber pressure through
- * the laminar orifice region and the check valves (rate beta/V * dQ/dp),
- * which the default h_int keeps well inside the RK4 stability region for the
- * three presets of README.md (initialize refuses an h_int outside it). The
+ * Numerics (README.md, section Numerics): by default (integrator = 1) the
+ * linearly implicit, L-stable Rosenbrock method Rodas3 (Sandu et al. 1997;
+ * Hairer & Wanner, Solving ODEs II, sec. IV.7) with the analytic Jacobian and
+ * n = ceil(dt/h_int) substeps per communication step, cut by its embedded
+ * error estimate where the right-hand side has kinks (check valves, critical
+ * centre, end stops). The stiff real poles (chamber pressure through the
+ * laminar orifice region and the check valves, the tanh friction) no longer
+ * bound h_int; plants/hydraulic_joint/substep.py::stable_substep gives the
+ * substep that resolves the oscillatory modes (hydraulic resonance, spool),
+ * and initialize refuses twice that. integrator = 0 is the former fixed-step
+ * classical RK4, kept as the reference; initialize refuses an h_int outside
+ * its stability region. The
  * initial chamber pressures straddle mid-supply with the piston force that
  * holds gravity at theta0. Sensor noise is drawn once per communication
  * step from a xoshiro256** generator whose state lives in the data struct, so
@@ -109,7 +116,7 @@ static const ilc_variable variables[] = {
     PAR(theta_quant, "rad", 5e-4, "position sensor quantization step (0 none)"),
     PAR(force_noise, "N", 2.0, "std of the force transducer noise"),
     PAR(seed, "1", 1.0, "seed of the sensor noise generator (integer value)"),
-    PAR(h_int, "s", 1e-5, "internal RK4 substep"),
+    PAR(h_int, "s", 1e-5, "internal integrator substep (largest; Rodas3 may cut it, RK4 uses it as is)"),
     {"valve_cmd", ILC_INPUT, ILC_CONTINUOUS, "1", 0.0,
      "valve command, normalized, saturated to -1..1", OFF(valve_cmd), NULL},
     OUT("theta", theta_meas, "rad", "measured joint position (noise, quantization)"),
