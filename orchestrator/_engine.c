@@ -156,6 +156,9 @@ static int step(const eng_program *p, int64_t k, int64_t i, eng_fail *f)
                                         &last);
     if (st > 1)
         return fail(f, k, i, u, CALL_STEP, st, WHY_STATUS);
+    /* eventHandlingNeeded is ignored: instances are made with eventModeUsed =
+       false (fmpy's default), so there is no event mode to enter */
+    (void)event;
     if (terminate)
         return fail(f, k, i, u, CALL_STEP, st, WHY_TERMINATE);
     if (early) {
