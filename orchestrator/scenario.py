@@ -69,7 +69,11 @@ UNIT_SPEC = Obj({
     "kind": Field(Scalar("str", enum=["co_simulation", "model_exchange"]),
                   doc="FMU interface to use", default="co_simulation"),
     "isolate": Field(Scalar("bool"), doc="run the FMU in a separate process"),
-    "timeout_s": Field(Scalar("number", exclusive_minimum=0), doc="per-step timeout, s"),
+    "timeout_s": Field(Scalar("number", exclusive_minimum=0),
+                       doc="isolate: true: per-step timeout, s (10 s by default)"),
+    "startup_timeout_s": Field(Scalar("number", exclusive_minimum=0),
+                               doc="isolate: true: limit for starting the worker and setting "
+                                   "the FMU up, s (30 s by default)"),
 }, doc="one unit (or one per set member)", one_of=["builtin", "fmu", "python"])
 
 SET_SPEC = Obj({
@@ -219,6 +223,7 @@ class UnitSpec:
     kind: str = "co_simulation"
     isolate: bool = False
     timeout_s: float | None = None
+    startup_timeout_s: float | None = None
 
     @property
     def source_text(self) -> str:
@@ -706,7 +711,8 @@ def _load_unit(name, node, base: Path, sets, probs: Problems, kp: str) -> UnitSp
                  port_map=_get_plain(node, "port_map"),
                  kind=_get_plain(node, "kind", "co_simulation"),
                  isolate=bool(_get_plain(node, "isolate", False)),
-                 timeout_s=_get_plain(node, "timeout_s"))
+                 timeout_s=_get_plain(node, "timeout_s"),
+                 startup_timeout_s=_get_plain(node, "startup_timeout_s"))
     if get(node, "port_map") is not None:
         pm_node = get(node, "port_map")
         u.port_map_loc = _loc(probs, pm_node)

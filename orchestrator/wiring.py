@@ -234,12 +234,14 @@ def vendor_unit(spec: UnitSpec, instance_name: str, parameters: dict | None = No
         pmap = as_port_map(pmap, where)
     if spec.isolate:
         try:
-            from .vendor.isolated import IsolatedFmuUnit
+            from .vendor.isolated import STARTUP_TIMEOUT_S, IsolatedFmuUnit
         except ImportError:
             raise ValueError("isolate: true needs orchestrator.vendor.isolated, not available "
                              "yet") from None
         return IsolatedFmuUnit(path, spec.rate, parameters or {}, pmap or None,
-                               timeout_s=spec.timeout_s or 10.0, name=instance_name,
+                               timeout_s=spec.timeout_s or 10.0,
+                               startup_timeout_s=spec.startup_timeout_s or STARTUP_TIMEOUT_S,
+                               name=instance_name,
                                kind="ME" if spec.kind == "model_exchange" else None,
                                log_dir=log_dir)
     try:

@@ -151,3 +151,25 @@ def test_isolated_model_exchange_from_the_scenario(vendor_fmus, tmp_path):
         assert res.status == "ok", res.error
         out[isolate] = res.signals["p.y"]
     assert np.array_equal(out[True], out[False]) and np.ptp(out[True]) > 0.1
+
+
+def test_a_slow_start_does_not_fail_the_per_step_deadline(faulty_fmus, tmp_path):
+    """SlowStart's instantiate takes 1.5 s (a slow license server): with a
+    0.5 s per-step deadline it starts under the start-up limit (30 s by
+    default) and integrates; the start-up limit itself is enforced, as a
+    timeout of the start-up, not of a step."""
+    unit = IsolatedFmuUnit(faulty_fmus["SlowStart"], 1000, parameters={"k": 2.0}, timeout_s=0.5,
+                           log_dir=tmp_path)
+    try:
+        y = integrate(unit, n=20, u=1.0)
+    finally:
+        unit.close()
+    assert y[-1] == pytest.approx(2.0 * 1.0 * 19e-3, rel=1e-12)
+    short = IsolatedFmuUnit(faulty_fmus["SlowStart"], 1000, timeout_s=10.0, startup_timeout_s=0.5,
+                            name="slow", log_dir=tmp_path)
+    with pytest.raises(UnitError) as exc:
+        short.setup({}, 0)
+    short.close()
+    # (the interpreter's start may already take 0.5 s on a loaded machine: either phase)
+    assert exc.value.status == "timeout" and exc.value.call in (
+        "setup (no answer within 0.5 s)", "starting the worker (no answer within 0.5 s)")

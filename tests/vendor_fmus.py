@@ -121,7 +121,8 @@ _MD = """<?xml version="1.0" encoding="UTF-8"?>
 </fmiModelDescription>
 """
 VARIANTS = {"Healthy": "", "Crashing": "FAULT_CRASH", "Hanging": "FAULT_HANG",
-            "NoLicense": "FAULT_INSTANTIATE", "OncePerProcess": "ONCE_PER_PROCESS"}
+            "NoLicense": "FAULT_INSTANTIATE", "OncePerProcess": "ONCE_PER_PROCESS",
+            "SlowStart": "SLOW_START"}
 
 
 def build_faulty_fmu(variant: str, out_dir: Path) -> Path:

@@ -10,6 +10,8 @@
  *   -DFAULT_INSTANTIATE  fmi2Instantiate logs an error and returns NULL
  *   -DONCE_PER_PROCESS   a second live instance in one process is refused
  *                        (static state, canBeInstantiatedOnlyOncePerProcess)
+ *   -DSLOW_START         fmi2Instantiate takes 1.5 s (a license server that
+ *                        answers slowly), then behaves
  * or none of them (a well-behaved FMU). Each fault logs a line first, so the
  * tests can check that the last log lines survive the crash.
  */
@@ -17,6 +19,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 #include "fmi2Functions.h"
 
 typedef struct {
@@ -63,6 +66,10 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, f
         return NULL;
     }
     setenv("FAULTY_ONCE_LIVE", "1", 1);
+#endif
+#ifdef SLOW_START
+    struct timespec wait = {1, 500000000L};
+    nanosleep(&wait, NULL);
 #endif
     inst_t *c = (inst_t *)calloc(1, sizeof(inst_t));
     if (!c) return NULL;
