@@ -337,6 +337,32 @@ def test_rodas3_at_its_substep_rule_agrees_with_fine_rk4(make, case):
     assert np.ptp(ref) > 20 * q["theta_quant"]
 
 
+def humanoid_valve(name):
+    """ValveController gains of one row of plants/humanoid/joints.csv."""
+    lines = [ln for ln in JOINTS_CSV.read_text().splitlines() if not ln.startswith("#")]
+    row = next(r for r in csv.DictReader(lines) if r["name"] == name)
+    return {k: float(row[k]) for k in ("K_theta", "K_dtheta", "K_F", "f_vel", "v_max")}
+
+
+@pytest.mark.parametrize("name", ["torso_bend", "l_shoulder", "l_thumb", "mouth"])
+def test_rodas3_closed_loop_matches_rk4_of_the_joint_table(make, name):
+    """In the loop with the valve controller (eq. (1) of seed 000), tracking a
+    1 Hz raised cosine over 20 % of the range for 2 s with quantization on,
+    Rodas3 at stable_substep stays within 1 % of theta_quant of RK4 at the
+    joints.csv h_int (itself within 1e-8 rad of RK4 at 2e-6 s)."""
+    q = {**humanoid_joint(name), "theta_noise": 0.0, "force_noise": 0.0}
+    t = np.arange(2000) * DT
+    thc = q["theta0"] + 0.2 * (q["theta_max"] - q["theta_min"]) * (1 - np.cos(2 * np.pi * t)) / 2
+    runs = {}
+    for label, numerics in (("rk4", {"integrator": 0.0}),
+                            ("rodas3", {"integrator": 1.0, "h_int": stable_substep(q)})):
+        joint, valve = make_loop(make, 2, {**q, **numerics}, humanoid_valve(name), thc[0])
+        runs[label] = closed_loop(joint, valve, thc)["theta_true"]
+    assert np.abs(runs["rodas3"] - runs["rk4"]).max() < 0.01 * q["theta_quant"]
+    # it tracked: the joint followed most of the command
+    assert np.ptp(runs["rk4"]) > 0.15 * (q["theta_max"] - q["theta_min"])
+
+
 @pytest.mark.parametrize("version", VERSIONS)
 def test_reset_and_fmu_state_repeat_bit_for_bit(make, version):
     """Reset and get/set FMU state reproduce the run, sensor noise included."""
