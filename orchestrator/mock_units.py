@@ -150,6 +150,25 @@ class FailAt(_Base):
             raise RuntimeError("deliberate failure")
 
 
+class FailAtCopiedLog(FailAt):
+    """:class:`FailAt` whose ``log_lines`` is a property returning a copy (as
+    the vendor units' are): the engine must quote the log of the failure time,
+    not the one of build time."""
+
+    def __init__(self, **settings):
+        _Base.__init__(self, **settings)        # not FailAt's: it assigns log_lines
+        self._log = []
+
+    @property
+    def log_lines(self):
+        return list(self._log)
+
+    def do_step(self, t, h):
+        if t >= self.p["t_fail"] - 1e-12 and not self.p["nan"]:
+            self._log.append(f"FailAt: deliberate failure at t={t:g} s")
+            raise RuntimeError("deliberate failure")
+
+
 class Sink(_Base):
     """Consumes one input (to terminate a chain); output echo = u."""
 

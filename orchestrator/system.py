@@ -71,6 +71,40 @@ class _ScaledInputs:
         return getattr(self._unit, name)
 
 
+class _LiveLog(list):
+    """``UnitOps.log_lines`` of a unit whose ``log_lines`` is computed on each
+    read (a property returning a copy, a log file's tail): reads go to the
+    unit's current log, so an error the engine raises quotes the lines of the
+    failure, not those of build time."""
+
+    def __init__(self, unit):
+        super().__init__()
+        self._unit = unit
+
+    def _now(self) -> list[str]:
+        return list(getattr(self._unit, "log_lines", None) or [])
+
+    def __iter__(self):
+        return iter(self._now())
+
+    def __len__(self):
+        return len(self._now())
+
+    def __getitem__(self, i):
+        return self._now()[i]
+
+    def __repr__(self):
+        return repr(self._now())
+
+
+def _log_of(unit) -> list[str]:
+    """The unit's log as a live list: its own list if it keeps one, else a view."""
+    log = getattr(unit, "log_lines", None)
+    if isinstance(log, list) and log is getattr(unit, "log_lines", None):
+        return log
+    return _LiveLog(unit) if log is not None else []
+
+
 @dataclass
 class SignalLayout:
     """Where a recorded signal sits in its recorder's buffer."""
@@ -179,8 +213,7 @@ class System:
                 self.units[name] = unit
                 self._python_slots[name] = (in_slots, {p: out_slot[(name, p)]
                                                         for p in inst.iface.outputs})
-                ops.append(UnitOps(name, per, h, python=unit,
-                                   log_lines=getattr(unit, "log_lines", [])))
+                ops.append(UnitOps(name, per, h, python=unit, log_lines=_log_of(unit)))
             else:
                 iface = inst.iface
                 values = {}

@@ -21,13 +21,16 @@ def load(tmp_path, text):
     return load_scenario(p)
 
 
-def test_python_unit_failure_stops_the_trial_and_keeps_the_rows(tmp_path):
+@pytest.mark.parametrize("cls", ["FailAt", "FailAtCopiedLog"], ids=["log-list", "log-property"])
+def test_python_unit_failure_stops_the_trial_and_keeps_the_rows(tmp_path, cls):
+    # log-property: the unit's log_lines is a property returning a copy; the error
+    # still quotes the line logged at the failure (the engine reads a live view)
     s = load(tmp_path, f"""
         name: fails
         duration_s: 1
         units:
           clock: {{python: "{MOCK}:Clock", rate: 100}}
-          bad: {{python: "{MOCK}:FailAt", rate: 100, parameters: {{t_fail: 0.5}}}}
+          bad: {{python: "{MOCK}:{cls}", rate: 100, parameters: {{t_fail: 0.5}}}}
         connections:
           - clock.t -> bad.u
         record:
