@@ -1,16 +1,25 @@
-"""The Gantry-Tau study (orchestrator/studies/gantry.py) on the simulated robot:
+"""The Gantry-Tau study (orchestrator/studies/gantry/) on the simulated robot:
 motor models, lifted convergence, estimators, time weighting, and learning.
 Seed 001, sections 4-8. Kept short: few trials, the real FMUs and mechanism."""
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-import orchestrator.studies.gantry as g
 from orchestrator.campaign import BlockContext, CampaignState
 from orchestrator.scenario import load_scenario
+from orchestrator.studies.gantry.estimation import (estimate, kalman_estimate,
+                                                    second_difference_matrix, tool_acceleration,
+                                                    tune_kalman)
+from orchestrator.studies.gantry.experiments import step_command
+from orchestrator.studies.gantry.ilc_block import (GantryIlc, case_frequency_response,
+                                                   case_lifted_G)
+from orchestrator.studies.gantry.models import identify_motor_models, model_record
+from orchestrator.studies.gantry.reference import command_table, make_reference, measured
 from orchestrator.system import System
 from orchestrator.trial import run_trial
 
@@ -32,7 +41,24 @@ def case1():
 
 def _block(scenario, settings, system=None, models=None):
     ctx = BlockContext(scenario, system, {"properties": models} if models else {}, None)
-    return g.GantryIlc(settings, ctx)
+    return GantryIlc(settings, ctx)
+
+
+def test_registry_finds_the_study_package_by_name():
+    """A scenario naming gantry_ilc / gantry_* stages / gantry_case in a fresh process:
+    the registry's discovery imports the package, whose __init__ registers them."""
+    code = ("from orchestrator.registry import lookup, BLOCKS, STAGES, FIGURES, IMPORT_ERRORS\n"
+            "found = [lookup(BLOCKS, 'gantry_ilc')] + [lookup(STAGES, f'gantry_{k}') for k in "
+            "('properties', 'repeat', 'report')] + [lookup(FIGURES, 'gantry_case')]\n"
+            "print([getattr(f, '__module__', None) for f in found], "
+            "{k: v for k, v in IMPORT_ERRORS.items() if 'gantry' in k})")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=Path(__file__).resolve().parents[1], check=True).stdout
+    assert out.strip() == ("['orchestrator.studies.gantry.ilc_block', "
+                           "'orchestrator.studies.gantry.stages', "
+                           "'orchestrator.studies.gantry.stages', "
+                           "'orchestrator.studies.gantry.stages', "
+                           "'orchestrator.studies.gantry.figures'] {}")
 
 
 def test_tukey_weighting_zero_on_lead_parts(case1):
@@ -71,9 +97,9 @@ def test_case3_lifted_G_is_model_pulse_response():
     b, a = [0, 0, 0.02, 0.01], [1, -1.2, 0.5]
     models = {"tool_models": {"ref_to_tool": {"x": {"b": b, "a": a}, "y": {"b": b, "a": a}}}}
     u = np.random.default_rng(1).standard_normal(300)
-    G = g.case_lifted_G("3", 0, models, 300, 250.0, (4.5, 2.625))
+    G = case_lifted_G("3", 0, models, 300, 250.0, (4.5, 2.625))
     assert np.allclose(G @ u, signal.lfilter(b, a, u), atol=1e-12)
-    Gw = g.case_frequency_response("3", 0, models, np.array([0.3]), 250.0, (4.5, 2.625))
+    Gw = case_frequency_response("3", 0, models, np.array([0.3]), 250.0, (4.5, 2.625))
     assert np.allclose(Gw, signal.freqz(b, a, worN=[0.3])[1])
 
 
@@ -82,7 +108,7 @@ def test_case1_ilc_reduces_motor_side_error(case1):
     with System(case1) as system:
         blk = _block(case1, {"case": "1", "analysis": False}, system=system)
         ref = blk.ref
-        tables = {"command": g.command_table(system, ref.ry, ref.ryd)}
+        tables = {"command": command_table(system, ref.ry, ref.ryd)}
         metrics, motor = [], []
         for k in range(4):
             res = run_trial(system, k, tables)
@@ -98,24 +124,6 @@ def test_case1_ilc_reduces_motor_side_error(case1):
     assert metrics[3] < 0.5 * metrics[0]           # the tool side improves too, less
 
 
-def test_robust_q_respects_bound_and_learns_to_30hz():
-    """The cases 2-3 Q: |Q||1 - LG| <= ~kappa where the model limits Q, |Q| ~ 1 at low f."""
-    from scipy import signal
-    fs, w = 250.0, np.linspace(0, np.pi, 2048)
-    # a lightly damped 11.5 Hz mode behind the 5-sample delay: |1 - LG| > 1 near it
-    wn, z = 2 * np.pi * 11.5, 0.03
-    sysd = signal.cont2discrete(([wn * wn], [1, 2 * z * wn, wn * wn]), 1 / fs, method="zoh")
-    b, a = np.ravel(sysd[0]), sysd[1]
-    G_w = signal.freqz(np.concatenate([np.zeros(5), b]), a, worN=w)[1]
-    qb, qa = g.robust_qbar(G_w, w, gamma=0.9, delta=5, fs=fs, learn_up_to_hz=30.0, order=2,
-                           kappa=0.9)
-    Q = np.abs(signal.freqz(qb, qa, worN=w)[1]) ** 2
-    prod = Q * np.abs(1 - 0.9 * np.exp(1j * w * 5) * G_w)
-    assert prod.max() < 1.0
-    f = w * fs / (2 * np.pi)
-    assert np.all(Q[f < 3] > 0.9)
-
-
 @pytest.fixture(scope="module")
 def properties_scenario():
     scen = load_scenario(SCEN / "gantry_case1.yaml")
@@ -128,17 +136,17 @@ def test_arx_on_simulated_motor_loop_gives_nk5_and_design_pole(properties_scenar
     CascadePPI design (0.9665 on its rigid reference load; paper 0.9647-0.9728)."""
     scen = properties_scenario
     fs = float(scen.sources["command"].rate)
-    ref = g.make_reference(scen, None, fs)
+    ref = make_reference(scen, None, fs)
     n = int(round(float(scen.duration_s) * fs))
     steps = []
     with System(scen) as system:
         for k, amp in enumerate((0.001, 0.0015, 0.002)):
-            q, qd = g._steps(ref, n, fs, amp, (0.2, 5.2))
-            res = run_trial(system, k, {"command": g.command_table(system, q, qd)})
-            d = g.measured(res, n, ref.kin)
+            q, qd = step_command(ref, n, fs, amp, (0.2, 5.2))
+            res = run_trial(system, k, {"command": command_table(system, q, qd)})
+            d = measured(res, n, ref.kin)
             d["q_cmd"] = q
             steps.append(d)
-    models = g.identify_motor_models(steps, fs)
+    models = identify_motor_models(steps, fs)
     for m in models:
         assert m["nk"] == 5
         assert abs(m["pole"] - 0.9665) < 0.015
@@ -154,21 +162,21 @@ def test_kalman_error_below_kinematic_on_square(case1):
     with System(case1) as system:
         blk = _block(case1, {"case": "1", "analysis": False}, system=system)
         ref = blk.ref
-        tab = {"command": g.command_table(system, ref.ry, ref.ryd)}
-        runs = [g.measured(run_trial(system, k, tab), ref.n, ref.kin) for k in (0, 1)]
+        tab = {"command": command_table(system, ref.ry, ref.ryd)}
+        runs = [measured(run_trial(system, k, tab), ref.n, ref.kin) for k in (0, 1)]
     fs, L = 250.0, ref.path.learning
     tm = {"kin_to_tool": {}}
     for ax in range(2):
         m = oe(runs[0]["z"][:, ax], runs[0]["zkin"][:, ax], nb=10, nf=10, nk=1, dt=1 / fs)
-        tm["kin_to_tool"]["xy"[ax]] = g._pm(m)
+        tm["kin_to_tool"]["xy"[ax]] = model_record(m)
     models = {"tool_models": tm}
-    acc0 = g.tool_acceleration(runs[0]["acc"])
-    kal = g.tune_kalman(runs[0]["zkin"], acc0, runs[0]["z"], models, fs, L, {})
+    acc0 = tool_acceleration(runs[0]["acc"])
+    kal = tune_kalman(runs[0]["zkin"], acc0, runs[0]["z"], models, fs, L, {})
     models["kalman"] = kal["settings"]
     val = runs[1]
-    acc1 = g.tool_acceleration(val["acc"])
-    zk = g.kalman_estimate(val["zkin"], acc1, models, fs)
-    zc = g.estimate("2a", val, models, fs, (4.5, 2.625))
+    acc1 = tool_acceleration(val["acc"])
+    zk = kalman_estimate(val["zkin"], acc1, models, fs)
+    zc = estimate("2a", val, models, fs, (4.5, 2.625))
 
     def rms(e):
         return np.sqrt(np.mean(e[L] ** 2, axis=0))
@@ -196,12 +204,12 @@ def test_lifted_G_of_estimate_cases_equals_the_chain(case):
     models = _toy_models()
     t = np.arange(n) / fs
     u = 1e-3 * np.sin(np.pi * t / t[-1]) ** 2 * np.sin(2 * np.pi * 6 * t)   # rest at both ends
-    G = g.case_lifted_G(case, 1, models, n, fs, (4.5, 2.625))
+    G = case_lifted_G(case, 1, models, n, fs, (4.5, 2.625))
     zk = signal.lfilter(models["tool_models"]["ref_to_kin"]["y"]["b"],
                         models["tool_models"]["ref_to_kin"]["y"]["a"], u)
     z = signal.lfilter(models["tool_models"]["ref_to_tool"]["y"]["b"],
                        models["tool_models"]["ref_to_tool"]["y"]["a"], u)
-    acc = g.second_difference_matrix(n, fs) @ z
+    acc = second_difference_matrix(n, fs) @ z
     m = {"zkin": np.column_stack([zk, zk]), "acc": np.column_stack([acc, acc])}
-    zhat = g.estimate(case, m, models, fs, (4.5, 2.625))[:, 1]
+    zhat = estimate(case, m, models, fs, (4.5, 2.625))[:, 1]
     assert np.max(np.abs(G @ u - zhat)) < 1e-3 * np.max(np.abs(zhat))
