@@ -329,10 +329,6 @@ def test_rodas3_at_its_substep_rule_agrees_with_fine_rk4(make, case):
     err, err_half = np.abs(coarse - ref).max(), np.abs(fine - ref).max()
     assert err < 0.03 * q["theta_quant"], (err, q["theta_quant"], h)
     assert err_half < err, (err_half, err)
-    # RK4 at the RK4 stability limit the table was sized for is also within it
-    if not case.startswith("preset:"):
-        rk4 = open_loop(make("HydraulicJoint", 2, {**q, "integrator": 0.0}), u)["theta_true"]
-        assert np.abs(rk4 - ref).max() < 0.03 * q["theta_quant"]
     # the run moved the joint by many quantization steps (so the bound is not trivially met)
     assert np.ptp(ref) > 20 * q["theta_quant"]
 
@@ -348,13 +344,13 @@ def humanoid_valve(name):
 def test_rodas3_closed_loop_matches_rk4_of_the_joint_table(make, name):
     """In the loop with the valve controller (eq. (1) of seed 000), tracking a
     1 Hz raised cosine over 20 % of the range for 2 s with quantization on,
-    Rodas3 at stable_substep stays within 1 % of theta_quant of RK4 at the
-    joints.csv h_int (itself within 1e-8 rad of RK4 at 2e-6 s)."""
+    Rodas3 at stable_substep (the joints.csv h_int) stays within 1 % of
+    theta_quant of RK4 at a fine 2e-6 s substep."""
     q = {**humanoid_joint(name), "theta_noise": 0.0, "force_noise": 0.0}
     t = np.arange(2000) * DT
     thc = q["theta0"] + 0.2 * (q["theta_max"] - q["theta_min"]) * (1 - np.cos(2 * np.pi * t)) / 2
     runs = {}
-    for label, numerics in (("rk4", {"integrator": 0.0}),
+    for label, numerics in (("rk4", {"integrator": 0.0, "h_int": 2e-6}),
                             ("rodas3", {"integrator": 1.0, "h_int": stable_substep(q)})):
         joint, valve = make_loop(make, 2, {**q, **numerics}, humanoid_valve(name), thc[0])
         runs[label] = closed_loop(joint, valve, thc)["theta_true"]

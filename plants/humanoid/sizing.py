@@ -33,17 +33,14 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from plants.hydraulic_joint.substep import stable_substep
+
 G = 9.81            # gravitational acceleration, m/s^2
 P_SUPPLY = 4.137e6  # 600 psi supply of seed 000 sec. III-A, Pa
 # HydraulicJoint defaults this table leaves alone (plants/hydraulic_joint/README.md);
 # they enter the rated speed and the choice of the integration substep.
 DP_RATED = 3.45e6   # valve rating drop per metering edge (1000 psi), Pa
-BETA = 7e8          # effective bulk modulus, Pa
-DP_LAM = 2e4        # laminar transition drop of the orifice law, Pa
-O_LEAK = 0.005      # null leakage opening, 1
-F_VALVE, ZETA_VALVE = 80.0, 0.7   # spool natural frequency (Hz) and damping (1)
 STEP = 1e-3         # communication step of the 1 kHz lower level (sec. III-B), s
-RK4_REACH = 2.0     # |lambda| h kept on the fastest mode (RK4 is stable to ~2.8)
 PI = math.pi
 
 
@@ -206,33 +203,6 @@ def rated_speed(Q_rated: float, A_a: float, r: float, p_s: float = P_SUPPLY,
     return Q_rated * math.sqrt(0.5 * p_s / dp_rated) / (A_a * r)
 
 
-def fastest_rate(p: dict[str, float]) -> float:
-    """Largest eigenvalue magnitude of a HydraulicJoint parameter set, 1/s.
-
-    Parameters
-    ----------
-    p : dict
-        HydraulicJoint parameters (SI); the defaults above fill the rest.
-
-    Returns
-    -------
-    float
-        The largest of the chamber-pressure rate through the laminar orifice
-        region and the check valves, the mechanical mode (end stop plus
-        hydraulic stiffness), the friction damping rate and the spool mode:
-        the same bounds HydraulicJoint checks ``h_int`` against at
-        initialization.
-    """
-    ra = 1.0 if p["linear"] else p["r"]
-    vmin = min(p["V_dead_a"], p["V_dead_b"])
-    g_orf = p["Q_rated"] / math.sqrt(DP_RATED) * (1 + 2 * O_LEAK) / math.sqrt(DP_LAM)
-    lam_p = BETA / vmin * (g_orf + p["K_check"] + 2 * p["C_leak"])
-    k_hyd = ra**2 * BETA * max(p["A_a"]**2 / p["V_dead_a"], p["A_b"]**2 / p["V_dead_b"])
-    w_mech = math.sqrt((k_hyd + p["k_stop"]) / p["J"])
-    lam_d = (p["b_visc"] + p["d_stop"] + p["tau_coulomb"] / p["omega_coulomb"]) / p["J"]
-    return max(lam_p, w_mech, lam_d, 2 * PI * F_VALVE * (ZETA_VALVE + 1))
-
-
 def derive(spec: Spec) -> dict[str, object]:
     """The joints.csv row of one joint.
 
@@ -289,10 +259,8 @@ def derive(spec: Spec) -> dict[str, object]:
         "f_vel": 30.0,                                # velocity low-pass of sec. III-B, Hz
         "v_max": 1.0,
     }
-    # Fewest equal RK4 substeps per 1 ms step that keep the fastest mode at
-    # RK4_REACH: the stiff pressure mode decays within a substep either way,
-    # the joint's motion (tens of Hz) is resolved hundreds of times over.
-    row["h_int"] = STEP / math.ceil(STEP * fastest_rate(row) / RK4_REACH)
+    # The HydraulicJoint's own substep rule for its default (Rodas3) integrator.
+    row["h_int"] = stable_substep(row, STEP)
     return row
 
 
