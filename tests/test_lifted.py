@@ -133,3 +133,12 @@ def test_operator_matrix_of_the_complementary_filter_is_exact():
     from controllers.ilc.ql import forward_backward_matrix
     diff = np.abs(Fkin - forward_backward_matrix(n, b, a))
     assert diff[80:120, 80:120].max() < 1e-3 * np.abs(Fkin).max() < diff.max()
+
+
+def test_max_singular_value_is_bit_reproducible_and_exact():
+    """The ARPACK path (N > 200) gives the same bits on every call (reruns of a
+    study must be bit-identical) and the dense 2-norm to 1e-12."""
+    M = np.random.default_rng(3).normal(size=(300, 300))
+    first = max_singular_value(M)
+    assert all(max_singular_value(M) == first for _ in range(5))
+    assert abs(first - np.linalg.norm(M, 2)) < 1e-12 * first

@@ -261,7 +261,10 @@ def max_singular_value(M: np.ndarray) -> float:
     M = np.asarray(M, dtype=float)
     if min(M.shape) > 200:
         try:
-            return float(svds(M, k=1, return_singular_vectors=False, tol=1e-10)[0])
+            # A fixed start vector: ARPACK's random one makes sigma-bar vary in
+            # the last bits from call to call, and reruns must be bit-identical.
+            v0 = np.ones(min(M.shape)) / np.sqrt(min(M.shape))
+            return float(svds(M, k=1, v0=v0, return_singular_vectors=False, tol=1e-10)[0])
         except ArpackNoConvergence:
             pass
     return float(np.linalg.norm(M, 2))
