@@ -99,6 +99,8 @@ campaign:                                    # the ILC of sec. IV-A, used by bot
         range_margin: 0.02                   # commands stay 2 % of the range off the end stops
         rate_factor: 2.0                     # command rate limit = 2 x the joint's rated speed
 
+report: {figures: [humanoid_joint_rms]}     # cosim report RUN_DIR on a campaign
+
 stages:
   - name: choreography
     kind: humanoid_choreography
@@ -135,3 +137,10 @@ stages:
     kind: campaign
     overrides: *worn
     tables_from: [nominal, model_inversion]
+  - name: report
+    kind: humanoid_report
+    settings:
+      nominal: nominal
+      identification: identification
+      campaigns: {from_model: from_model}
+      fig7_joints: [l_elbow_bend, l_shoulder, head_nod]

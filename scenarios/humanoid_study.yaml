@@ -107,6 +107,8 @@ campaign:                                    # the ILC of sec. IV-A, used by bot
         range_margin: 0.02                   # commands stay 2 % of the range off the end stops
         rate_factor: 2.0                     # command rate limit = 2 x the joint's rated speed
 
+report: {figures: [humanoid_joint_rms]}     # cosim report RUN_DIR on a campaign
+
 stages:
   - name: choreography
     kind: humanoid_choreography

@@ -98,6 +98,8 @@ campaign:                                    # the ILC of sec. IV-A, used by bot
         range_margin: 0.02                   # commands stay 2 % of the range off the end stops
         rate_factor: 2.0                     # command rate limit = 2 x the joint's rated speed
 
+report: {figures: [humanoid_joint_rms]}     # cosim report RUN_DIR on a campaign
+
 stages:
   - name: choreography
     kind: humanoid_choreography
@@ -114,3 +116,9 @@ stages:
           parameters:
             K_theta: {column: K_theta, scale: 0.25, where: degradable}
     tables_from: [choreography, nominal]
+  - name: report
+    kind: humanoid_report
+    settings:
+      nominal: nominal
+      campaigns: {from_manual: wear}
+      fig7_joints: [l_elbow_bend, l_shoulder, head_nod]

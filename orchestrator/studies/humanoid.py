@@ -25,7 +25,6 @@ this module only wires it to trials and run directories.
 """
 from __future__ import annotations
 
-import copy
 import json
 import math
 import shutil
@@ -108,6 +107,13 @@ def _measured(result, name: str) -> np.ndarray:
         raise ValueError(f"'{name}' is not recorded (recorded: {', '.join(result.signals)})")
     y = result.signals[name]
     return y[:, None] if y.ndim == 1 else y
+
+
+def _manifest(ctx, system) -> None:
+    """manifest.json of a stage that runs trials (scenario and FMU hashes, seeds)."""
+    from orchestrator.system import derive_seed
+    seeds = {n: derive_seed(ctx.scenario.seed, n) for n in system.wiring.instances}
+    ctx.rundir.write_manifest(ctx.scenario, system.fmu_files(), seeds, stage=ctx.stage.name)
 
 
 def command_limits(robot, *, range_margin: float, rate_factor: float):
@@ -195,6 +201,7 @@ def reference_stage(ctx) -> dict:
                          f"stage in tables_from (source '{csrc}')")
     t0 = time.monotonic()
     with ctx.build_system() as system:
+        _manifest(ctx, system)
         res = ctx.run_trial(system, 0, tables)
         if res.status != "ok":
             ctx.rundir.write_trial(res)
@@ -243,7 +250,15 @@ def identification_commands(robot, fs: float, n: int, settings: dict) -> dict:
     Trial ``noise``: rest -> mid-range (lead-in), white noise around mid-range,
     settle at mid-range, a step. Trial ``chirp``: rest -> mid-range, a 0-2 Hz
     chirp around mid-range, settle. Amplitudes are fractions of each joint's
-    range (rad or m). Returns ``{"noise": (table, {"white": slice, "step": slice}),
+    range (rad or m).
+
+    The paper excites with "white noise with a sufficiently large magnitude".
+    White over the whole 60 Hz band of a 120 Hz command puts most of its
+    power where a joint (bandwidth 0.5-4 Hz) does not follow, leaves a small
+    response and drives the valve nonlinearities; ``white_bandwidth_hz``
+    (the scenarios use 5 Hz) keeps it flat over the band that matters.
+    Measured on the worn elbow: unfiltered noise fits eq. (2) to 62-74 %,
+    5 Hz noise to 97-98 %. Returns ``{"noise": (table, {"white": slice, "step": slice}),
     "chirp": (table, {"chirp": slice})}``, tables (n, n_joints).
     """
     from controllers.identification import chirp, step, white_noise
@@ -330,6 +345,7 @@ def identification_stage(ctx) -> dict:
     t0 = time.monotonic()
     records = {}
     with ctx.build_system() as system:
+        _manifest(ctx, system)
         for index, (kind, (cmd, _)) in enumerate(plan.items()):
             table = source_table(ctx.scenario, csrc, cport, robot.names, cmd,
                                  base=system.tables[csrc])
@@ -370,11 +386,15 @@ def identification_stage(ctx) -> dict:
             "delay_within_tolerance": bool(abs(dev_t) <= tol_t)})
     n_ok_p = sum(j["params_within_tolerance"] for j in per_joint)
     n_ok_t = sum(j["delay_within_tolerance"] for j in per_joint)
+    # the same check parameter by parameter (a2 is the ill-determined one)
+    n_each = {p: int(sum(abs(j["chirp_vs_white"][p]) <= tol_p for j in per_joint)) for p in PARAMS}
+    n_each["T"] = int(sum(abs(j["chirp"]["T"] / j["white"]["T"] - 1) <= tol_p for j in per_joint))
     summary = {"scenario": ctx.scenario.name, "trials": [], "best_trial": None,
                "stopped_because": "max-trials", "wall_time_s": time.monotonic() - t0,
                "simulation_s": t_sim, "joints": per_joint, "fit_settings": fit,
                "param_tolerance": tol_p, "delay_tolerance": tol_t,
-               "n_params_within_tolerance": n_ok_p, "n_delay_within_tolerance": n_ok_t}
+               "n_params_within_tolerance": n_ok_p, "n_delay_within_tolerance": n_ok_t,
+               "n_chirp_within_tolerance_by_parameter": n_each}
     ctx.rundir.write_summary(summary)
     np.savez(ctx.rundir.path / "identification_records.npz", fs=fs, noise_command=u_n,
              noise_theta=y_n, chirp_command=u_c, chirp_theta=y_c,
@@ -558,6 +578,7 @@ def gamma_sweep_stage(ctx) -> dict:
     curves = {}
     t0 = time.monotonic()
     with ctx.build_system() as system:
+        _manifest(ctx, system)
         k = 0
         for g in gammas:
             c = manual.copy()
@@ -699,6 +720,10 @@ def figure_joints(t, motions: dict, names: list[str], joints: list[str], path: P
         ax.grid(True, alpha=0.3)
         if window is not None:
             ax.set_xlim(*window)
+            inside = (t >= window[0]) & (t <= window[1])
+            ys = np.concatenate([m[: len(t), j][inside] * scale for m in motions.values()])
+            pad = 0.08 * max(np.ptp(ys), 1e-9)
+            ax.set_ylim(ys.min() - pad, ys.max() + pad)
     axes[0].legend(fontsize=7, ncol=2)
     axes[-1].set_xlabel("time, s")
     fig.tight_layout()
@@ -724,14 +749,15 @@ def figure_identification(ident_dir: Path, joints: list[str], path: Path) -> Pat
     for row, jn in zip(axes, joints):
         j = names.index(jn)
         f = by_name[jn]["white"]
-        for ax, (cmd, th, seg, what) in zip(row, [
-                (rec["noise_command"], rec["noise_theta"], w, "white noise (fit)"),
-                (rec["chirp_command"], rec["chirp_theta"], ch, "0-2 Hz chirp (white-noise model)")]):
+        for ax, (cmd, th, seg, what, t_max) in zip(row, [
+                (rec["noise_command"], rec["noise_theta"], w, "white noise (fit), first 6 s", 6.0),
+                (rec["chirp_command"], rec["chirp_theta"], ch, "0-2 Hz chirp (white-noise model)",
+                 math.inf)]):
             u, y = cmd[seg, j], th[seg, j]
             sim = simulate_sopdt(u, fs, a2=f["a2"], a1=f["a1"], a0=f["a0"], T=f["T"],
                                  offset=f["offset"])
             tt = np.arange(len(u)) / fs
-            k = tt <= 6.0 if "white" in what else slice(None)
+            k = tt <= t_max
             ax.plot(tt[k], y[k], color="k", lw=1.0, label="measured")
             ax.plot(tt[k], sim[k], color="tab:red", lw=1.0, ls="--", label="eq. (2)")
             ax.set_title(f"{jn}: {what}", fontsize=8)
@@ -876,6 +902,15 @@ def report_stage(ctx) -> dict:
     return {"headline": headline}
 
 
+def _fmu_hashes(study: Path) -> dict:
+    """Stage -> the first 12 hex digits of each FMU's sha256 (from the manifests)."""
+    out = {}
+    for d in sorted(p for p in study.iterdir() if (p / "manifest.json").is_file()):
+        fmus = json.loads((d / "manifest.json").read_text()).get("fmus", {})
+        out[d.name] = " ".join(f"{u}={v['sha256'][:12]}" for u, v in sorted(fmus.items()))
+    return out
+
+
 def _stage_times(study: Path) -> dict:
     out = {}
     for d in sorted(p for p in study.iterdir() if (p / "summary.json").is_file()):
@@ -899,9 +934,19 @@ def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dic
     names = nominal.get("joints") or []
     lines = ["# Humanoid study (seed 000): simulated results beside the paper's", ""]
     total = sum(stage_times.values())
-    lines += [f"Stages and wall time (s): " + ", ".join(f"{k} {v:.0f}" for k, v in
+    lines += ["Stages and wall time (s): " + ", ".join(f"{k} {v:.0f}" for k, v in
                                                         stage_times.items())
               + f"; total {total:.0f} s (report stage excluded).", ""]
+    if man or mod:
+        per_trial = [r["wall_time_s"] / max(len(r["metrics"]), 1) for r in (man, mod) if r]
+        lines += [f"A 30 s trial of the 37 joints (74 FMUs at 1 kHz through the compiled "
+                  f"engine, 37 link units at 120 Hz) took {np.mean(per_trial):.1f} s on "
+                  "average in the campaigns (this 2-core machine, shared).", ""]
+    hashes = _fmu_hashes(study)
+    if len({h for h in hashes.values()}) > 1:
+        lines += ["**Warning: the FMUs changed during this run** (rebuilt from edited "
+                  "sources between stages): " + "; ".join(f"{k}: {v}" for k, v in
+                                                          hashes.items()) + ".", ""]
     lines += ["Error metric: eq. (3), the mean over the 37 joints of each joint's RMS "
               "tracking error against the choreographed motion (rad; the two shoulder "
               "joints contribute m). "
@@ -937,10 +982,14 @@ def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dic
     lines.append("")
     if ident:
         ok_p, ok_t = ident["n_params_within_tolerance"], ident["n_delay_within_tolerance"]
-        lines += [f"Identification (worn robot): chirp parameters within "
-                  f"{ident['param_tolerance']:.0%} of the white-noise ones on {ok_p} of "
-                  f"{len(ident['joints'])} joints (paper: all), step delay within "
-                  f"{ident['delay_tolerance']:.0%} on {ok_t} (paper: all).", ""]
+        each = ident.get("n_chirp_within_tolerance_by_parameter", {})
+        lines += [f"Identification (worn robot, eq. (2) per joint): the 0-2 Hz chirp gives "
+                  f"a2, a1, a0 all within {ident['param_tolerance']:.0%} of the white-noise "
+                  f"values on {ok_p} of {len(ident['joints'])} joints (paper: all); by "
+                  "parameter: " + ", ".join(f"{k} {v}/{len(ident['joints'])}"
+                                             for k, v in each.items())
+                  + f". The step delay is within {ident['delay_tolerance']:.0%} of the "
+                  f"white-noise T on {ok_t} joints (paper: all).", ""]
     lines += _discussion(man, mod, nom, ident)
     lines += ["## Figures", ""]
     for f in figures:
@@ -985,20 +1034,27 @@ def _discussion(man, mod, nom, ident) -> list[str]:
                    f"{'lower' if better else 'higher'} "
                    f"({_fmt(mod['final_error'], ' mrad', 1e3)} vs "
                    f"{_fmt(man['final_error'], ' mrad', 1e3)}).")
-        capped = [key for key, r in (("degraded", man), ("model-inversion", mod))
-                  if r["stopped_because"] == "max-trials"]
-        if capped:
-            out.append(f"- From the {' and the '.join(capped)} start the error metric never "
-                       f"rose within the {man['trials_to_converge']}/{mod['trials_to_converge']} "
-                       "trials allowed, so the paper's stop rule (first rise) did not fire. "
-                       "The simulated robot repeats itself exactly from trial to trial (the "
-                       "sensor noise is seeded per run, not per trial; nothing else varies), "
-                       "so the P-type update keeps removing error wherever |1 - gamma F G| < 1 "
-                       "and the metric keeps falling, by a few % per trial at the end. We "
-                       "expect that on the real robot non-repeatable effects (sensor noise, "
-                       "supply pressure, oil temperature, bus timing) set a floor that the "
-                       "update then amplifies, which would make the metric rise after 9-18 "
-                       "trials; the simulation has no such floor.")
+        for key, r in (("degraded", man), ("model-inversion", mod)):
+            m = r["metrics"]
+            if r["stopped_because"] == "error-increased":
+                out.append(f"- From the {key} start the stop rule fired after trial "
+                           f"{len(m)}: eq. (3) rose from {_fmt(m[-2], ' mrad', 1e3, 4)} to "
+                           f"{_fmt(m[-1], ' mrad', 1e3, 4)}, the best command is trial "
+                           f"{r['best_trial'] + 1}'s.")
+            elif r["stopped_because"] == "max-trials":
+                last = m[-1] / m[-2] - 1 if len(m) > 1 and m[-2] else math.nan
+                out.append(f"- From the {key} start eq. (3) never rose within the "
+                           f"{len(m)} trials allowed (last change {last:+.1%} per trial), so the "
+                           "paper's stop rule did not fire.")
+        out.append("- Why the simulation learns longer and further than the robot: it "
+                   "repeats itself exactly from trial to trial (the sensor noise is seeded "
+                   "per run, not per trial, and nothing else varies), so the P-type update "
+                   "keeps removing the repeatable error until only what it cannot learn is "
+                   "left (sensor quantization and noise, error the 2 Hz filter does not pass, "
+                   "command limits, components past the joints' 90-degree phase). We did not "
+                   "separate these. On the real robot non-repeatable effects (sensor noise, "
+                   "supply pressure, oil temperature, bus timing) presumably set a higher "
+                   "floor, reached after 9-18 trials.")
         if man.get("median_error_reduction") and man["median_error_reduction"] > 3:
             out.append(f"- The per-joint error falls by a median "
                        f"{man['median_error_reduction']:.1f}x instead of the paper's ~2x, for "

@@ -264,7 +264,11 @@ def derive(spec: Spec) -> dict[str, object]:
     return row
 
 
-def _fmt(value: object) -> str:
+def _fmt(value: object, column: str = "") -> str:
+    if column == "h_int":
+        # full precision: the FMU takes ceil(dt/h_int) substeps, and 1 ms/3
+        # rounded to 8 digits would ask for a fourth one
+        return repr(float(value))
     if isinstance(value, float):
         return f"{value:.8g}"
     return str(value)
@@ -279,7 +283,7 @@ def table_text() -> str:
     w.writerow(COLUMNS)
     for spec in SPECS:
         row = derive(spec)
-        w.writerow([_fmt(row[c]) for c in COLUMNS])
+        w.writerow([_fmt(row[c], c) for c in COLUMNS])
     return out.getvalue()
 
 
