@@ -187,6 +187,89 @@ def file_sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+# -- FMI 2 log routing ----------------------------------------------------------------
+# fmpy's native addLoggerProxy (it formats the variadic printf arguments that ctypes
+# cannot pass) keeps ONE Python logger for the whole process: the last one registered.
+# With a logger per instance, every FMI 2 message went to the last-instantiated unit
+# (and a freed unit's callback could be called after it was garbage-collected). So
+# there is one logger for all instances, alive for the process, routing each message
+# by the componentEnvironment each instance gets (a small integer), else by instance
+# name. FMI 3 needs none of this: fmpy passes each instance its own callback.
+
+_fmi2_routes: dict[int, tuple[list, object, str]] = {}   # env id -> (lines, copy, name)
+_fmi2_lock = threading.Lock()
+_fmi2_next_id = [1]
+_fmi2_logger = []          # [the one ctypes logger], made on first use (fmpy imported late)
+
+
+def _fmi2_route(env, instance, status, category, message) -> None:
+    sink = _fmi2_routes.get(env) if env else None
+    if sink is None and instance:
+        name = instance.decode("utf-8", "replace") if isinstance(instance, bytes) else instance
+        # an FMU that does not pass componentEnvironment back: the newest live unit of that name
+        sink = next((r for r in reversed(list(_fmi2_routes.values())) if r[2] == name), None)
+    if sink is not None:
+        _append(sink[0], status, category, message, sink[1])
+
+
+def fmi2_callbacks(lines: list, log_to=None, name: str = ""):
+    """FMI 2 callback functions whose logger appends to ``lines``.
+
+    Every FMI 2 instance of the process shares one logger (fmpy's
+    ``addLoggerProxy`` keeps only one); each gets its own
+    ``componentEnvironment``, by which the message is routed to its list.
+
+    Parameters
+    ----------
+    lines : list of str
+        Receives ``"[Status] category: message"`` lines.
+    log_to : file-like, optional
+        Also write each line here, flushed.
+    name : str
+        Instance name, for FMUs that log with a NULL ``componentEnvironment``.
+
+    Returns
+    -------
+    callbacks : fmpy.fmi2.fmi2CallbackFunctions
+        For ``FMU2Slave.instantiate(callbacks=...)``; keep it alive as long as the instance.
+    route : int
+        Pass to :func:`drop_fmi2_route` once the instance is freed.
+
+    Examples
+    --------
+    >>> lines = []
+    >>> cb, route = fmi2_callbacks(lines, name="demo")
+    >>> _fmi2_route(route, b"demo", 3, b"logStatusError", b"bad input")
+    >>> lines
+    ['[Error] logStatusError: bad input']
+    >>> drop_fmi2_route(route)
+    """
+    from fmpy.fmi2 import (calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                           fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+    from fmpy.logging import addLoggerProxy
+    with _fmi2_lock:
+        if not _fmi2_logger:
+            _fmi2_logger.append(fmi2CallbackLoggerTYPE(_fmi2_route))
+        route = _fmi2_next_id[0]
+        _fmi2_next_id[0] += 1
+        _fmi2_routes[route] = (lines, log_to, name)
+    cb = fmi2CallbackFunctions()
+    cb.logger = _fmi2_logger[0]
+    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    cb.componentEnvironment = route
+    # the proxy replaces cb.logger by its formatter and remembers _fmi2_route
+    # (re-registering it undoes another module's addLoggerProxy)
+    addLoggerProxy(ctypes.byref(cb))
+    return cb, route
+
+
+def drop_fmi2_route(route: int) -> None:
+    """Stop routing messages to the lines of :func:`fmi2_callbacks`' ``route``."""
+    with _fmi2_lock:
+        _fmi2_routes.pop(route, None)
+
+
 class FmuUnit:
     """One instance of a co-simulation FMU, initialized and ready to step.
 
@@ -306,20 +389,10 @@ class FmuUnit:
                       unzipDirectory=unzip, instanceName=self.name)
         lines, copy = self.log_lines, self._log_to
         if iface.fmi_version == 2:
-            from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE,
-                                   fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                                   fmi2CallbackLoggerTYPE, free)
-            from fmpy.logging import addLoggerProxy
-
-            def logger(env, instance, status, category, message):
-                _append(lines, status, category, message, copy)
-
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(logger)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(ctypes.byref(cb))
-            self._callbacks = (cb, logger)
+            from fmpy.fmi2 import FMU2Slave
+            self._drop_route()
+            cb, self._route = fmi2_callbacks(lines, copy, self.name)
+            self._callbacks = (cb,)
             self.slave = self._call("instantiate", FMU2Slave, **kwargs)
             self._call("fmi2Instantiate", self.slave.instantiate, False, cb, True)
         else:
@@ -415,9 +488,15 @@ class FmuUnit:
             self._initialize()
             return True
 
+    def _drop_route(self):
+        route, self._route = getattr(self, "_route", None), None
+        if route is not None:
+            drop_fmi2_route(route)
+
     def close(self):
         s, self.slave = self.slave, None
         if s is None:
+            self._drop_route()
             return
         try:
             if self._state is not None:
@@ -430,6 +509,8 @@ class FmuUnit:
             s.freeInstance()
         except Exception:  # noqa: BLE001
             pass
+        # after freeInstance: what the FMU logs while terminating still reaches this unit
+        self._drop_route()
 
     # -- stepped from Python (the PythonUnit protocol) ---------------------------------
     @property
