@@ -260,7 +260,7 @@ def _run_blocks(blocks, res: TrialResult, state: CampaignState) -> BlockOutput:
         out.stop = out.stop or o.stop
         out.info.update(o.info or {})
         for k, v in (o.signals or {}).items():
-            res.signals[k] = v              # later blocks see the derived signals
+            res.add_signal(k, v)            # later blocks see the derived signals
             out.signals[k] = v
     return out
 

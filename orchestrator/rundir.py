@@ -14,8 +14,10 @@
 
 Trial files (HDF5, readable with h5py, MATLAB ``h5read``, pandas through
 h5py): ``/time/<recorder>`` (s), ``/signals/<signal>`` (SI, attributes
-``unit``, ``recorder``, ``members``), ``/tables/<source>`` (the command
-played), ``/next_tables/<source>`` (the command of the next trial, written
+``unit``, ``recorder``, ``members``; a signal a between-trial block derived,
+:class:`~orchestrator.trial.DerivedSignal`, has ``derived = True`` and
+``recorder`` naming its ``/time`` vector: a recorder's, or its own
+``/time/derived:<signal>``), ``/tables/<source>`` (the command played), ``/next_tables/<source>`` (the command of the next trial, written
 once the between-trial blocks ran), ``/block_state/<i>/<key>``; file
 attributes ``index``, ``status``, ``error``, ``metric``, ``t_end``.
 
@@ -129,7 +131,18 @@ class RunDir:
                     next_tables: dict | None = None, block_state: list | None = None,
                     derived: dict | None = None, info: dict | None = None,
                     stop: str | None = None) -> Path:
-        """Write (or rewrite) one trial file atomically."""
+        """Write (or rewrite) one trial file atomically.
+
+        ``derived`` (name -> array or :class:`~orchestrator.trial.DerivedSignal`,
+        a block's ``BlockOutput.signals``) is added to ``result`` first, as is
+        any array a block put straight into ``result.signals``; a derived
+        signal is written like a recorded one (``unit``, ``recorder`` = its
+        ``/time`` key, ``members``) plus ``derived = True``.
+        """
+        for name, a in (derived or {}).items():
+            result.add_signal(name, a)
+        for name in [n for n in result.signals if n not in result.recorder_of]:
+            result.add_signal(name, result.signals[name])
         path = self.trial_path(result.index)
         tmp = path.with_name(path.name + f".tmp{os.getpid()}")
         try:
@@ -152,9 +165,8 @@ class RunDir:
                     d.attrs["recorder"] = result.recorder_of[name]
                     if name in result.members:
                         d.attrs["members"] = json.dumps(result.members[name])
-                for name, a in (derived or {}).items():
-                    d = sg.create_dataset(name, data=np.asarray(a))
-                    d.attrs["derived"] = True
+                    if name in result.derived:
+                        d.attrs["derived"] = True
                 _write_tables(f, "tables", result.tables)
                 if next_tables is not None:
                     _write_tables(f, "next_tables", next_tables)
@@ -180,7 +192,8 @@ class RunDir:
         return out
 
     def read_trial(self, index: int) -> dict:
-        """A trial file as plain data: result (TrialResult), metric, next_tables, block_state."""
+        """A trial file as plain data: result (TrialResult, derived signals
+        included), metric, next_tables, block_state, derived (name -> array), info, stop."""
         with h5py.File(self.trial_path(index), "r") as f:
             time_ = {k: f["time"][k][()] for k in f["time"]}
             signals, rec_of, members, units, derived = {}, {}, {}, {}, {}
@@ -188,7 +201,8 @@ class RunDir:
                 d = f["signals"][k]
                 if d.attrs.get("derived", False):
                     derived[k] = d[()]
-                    continue
+                    if "recorder" not in d.attrs:   # files before derived signals had a time base
+                        continue
                 signals[k] = d[()]
                 rec_of[k] = str(d.attrs["recorder"])
                 units[k] = str(d.attrs.get("unit", "1"))
@@ -205,6 +219,7 @@ class RunDir:
             res = TrialResult(int(f.attrs["index"]), time_, signals, rec_of, members, units,
                               tables, str(f.attrs["status"]), None, float(f.attrs["t_end"]))
             res.extra["error_text"] = str(f.attrs["error"])
+            res.derived = [k for k in derived if k in signals]
             info = json.loads(f.attrs.get("info", "{}"))
             stop = str(f.attrs.get("stop", "")) or None
         return {"result": res, "metric": None if np.isnan(metric) else metric,

@@ -11,6 +11,7 @@ import pytest
 from orchestrator.campaign import run_campaign, run_study
 from orchestrator.registry import BlockOutput, register_block, register_stage
 from orchestrator.rundir import RunDir
+from orchestrator.trial import DerivedSignal
 from orchestrator.scenario import load_scenario
 
 DEMO = Path("scenarios/demo_joint.yaml").resolve()
@@ -41,6 +42,33 @@ class Interrupt:
         if INTERRUPT["at"] == -result.index - 1:
             raise ValueError("estimator diverged")
         return BlockOutput()
+
+
+@register_block("test_derived")
+class Derived:
+    """An estimator: returns derived signals, one on the recorder's time base
+    (a plain array), one with its own times and unit, one per member; checks
+    that a later block sees them."""
+
+    def __init__(self, settings, context):
+        self.seen = []
+
+    def update(self, result, state):
+        echo, t = result.signals["sink.echo"], result.time_of("sink.echo")
+        return BlockOutput(signals={
+            "est": 2.0 * echo,
+            "x_hat": DerivedSignal(1e-3 * echo[::2], unit="m", time=t[::2] + 0.05),
+            "pair": DerivedSignal(np.c_[echo, -echo], unit="rad", recorder="r",
+                                  members=["left", "right"])})
+
+
+@register_block("test_sees_derived")
+class SeesDerived:
+    def __init__(self, settings, context):
+        pass
+
+    def update(self, result, state):
+        return BlockOutput(metric=float(np.sum(result.signals["est"])) + 1.0 / (1 + result.index))
 
 
 @register_stage("test_make_command")
@@ -272,3 +300,89 @@ def test_resume_of_a_study_skips_finished_stages(tmp_path):
     assert [t["error"] for t in learn.summary()["trials"]] == [4.0, 3.0, 2.0, 1.0]
     np.testing.assert_array_equal(learn.read_trial(3)["result"].signals["sink.echo"],
                                   np.full(10, 10.0))       # 7 from the stage, +1 per trial
+
+
+DERIVED_CAMPAIGN = """
+    campaign:
+      max_trials: 4
+      stop: max-trials
+      blocks:
+        - block: test_scripted_metric
+          settings: {metrics: [4.0, 3.0, 2.0, 1.0]}
+        - block: test_derived
+        - block: test_sees_derived
+        - block: test_interrupt
+    """
+
+
+def test_derived_signals_are_written_beside_the_recorded_ones(tmp_path):
+    INTERRUPT["at"] = None
+    r = run_campaign(mock_scenario(tmp_path, DERIVED_CAMPAIGN), RunDir(tmp_path / "run"))
+    assert r.status == "ok" and r.summary["n_trials"] == 4
+    # the cmd table is +1 per trial, so sink.echo = index, est = 2 index
+    assert [t["error"] for t in r.summary["trials"]] == [2.0 * 10 * i + 1.0 / (1 + i)
+                                                         for i in range(4)]
+    with h5py.File(tmp_path / "run/trials/trial_003.h5") as f:
+        est, x_hat, pair = f["signals/est"], f["signals/x_hat"], f["signals/pair"]
+        np.testing.assert_array_equal(est[()], np.full(10, 6.0))
+        assert est.attrs["recorder"] == "r" and est.attrs["unit"] == "1" and est.attrs["derived"]
+        assert x_hat.attrs["unit"] == "m" and x_hat.attrs["recorder"] == "derived:x_hat"
+        np.testing.assert_allclose(x_hat[()], np.full(5, 3e-3), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(f["time/derived:x_hat"][()], np.arange(5) * 0.2 + 0.05,
+                                   rtol=0, atol=1e-12)
+        assert json.loads(pair.attrs["members"]) == ["left", "right"]
+        np.testing.assert_array_equal(pair[()], np.c_[np.full(10, 3.0), np.full(10, -3.0)])
+        assert "derived" not in f["signals/sink.echo"].attrs      # recorded stays recorded
+    rec = RunDir(tmp_path / "run").read_trial(3)
+    res = rec["result"]
+    assert sorted(res.derived) == ["est", "pair", "x_hat"]
+    assert res.time_of("x_hat").shape == res.signals["x_hat"].shape == (5,)
+    assert res.units["pair"] == "rad" and res.members["pair"] == ["left", "right"]
+    np.testing.assert_array_equal(rec["derived"]["est"], np.full(10, 6.0))
+
+
+def test_resume_with_derived_signals_gives_the_uninterrupted_files(tmp_path):
+    INTERRUPT["at"] = None
+    run_campaign(mock_scenario(tmp_path, DERIVED_CAMPAIGN), RunDir(tmp_path / "full"))
+    INTERRUPT["at"] = 2               # Ctrl-C in the blocks after trial 2
+    rd = RunDir(tmp_path / "cut")
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_campaign(mock_scenario(tmp_path, DERIVED_CAMPAIGN), rd)
+    finally:
+        INTERRUPT["at"] = None
+    assert rd.read_trial(2)["next_tables"] is None and "est" not in rd.read_trial(2)["derived"]
+    resumed = run_campaign(mock_scenario(tmp_path, DERIVED_CAMPAIGN), rd, resume=True)
+    assert resumed.status == "ok" and resumed.summary["n_trials"] == 4
+    full = RunDir(tmp_path / "full")
+    for i in range(4):
+        a, b = full.read_trial(i), rd.read_trial(i)
+        assert a["metric"] == b["metric"]
+        assert set(a["result"].signals) == set(b["result"].signals) == {
+            "sink.echo", "est", "x_hat", "pair"}
+        for k in a["result"].signals:
+            np.testing.assert_array_equal(a["result"].signals[k], b["result"].signals[k])
+            np.testing.assert_array_equal(a["result"].time_of(k), b["result"].time_of(k))
+
+
+def test_a_bad_derived_signal_fails_the_campaign_with_a_clear_message(tmp_path):
+    s = mock_scenario(tmp_path, """
+        campaign:
+          max_trials: 2
+          blocks:
+            - block: test_bad_derived
+        """)
+    r = run_campaign(s, RunDir(tmp_path / "run"))
+    assert r.status == "failed"
+    assert "derived signal 'short'" in r.summary["message"]
+    assert "no recorder has 7 rows (rows per recorder: r: 10)" in r.summary["message"]
+    assert RunDir(tmp_path / "run").finished_trials() == [0]   # the trial itself is kept
+
+
+@register_block("test_bad_derived")
+class BadDerived:
+    def __init__(self, settings, context):
+        pass
+
+    def update(self, result, state):
+        return BlockOutput(signals={"short": np.zeros(7)})

@@ -88,3 +88,21 @@ def test_write_is_atomic_and_keeps_the_old_file_on_failure(tmp_path, demo_run):
         rd.write_trial(res, 2.0)
     assert rd.trial_path(0).read_bytes() == before
     assert [f.name for f in rd.trials_dir.iterdir()] == ["trial_000.h5"]
+
+
+def test_a_signal_put_straight_into_result_signals_is_written_as_derived(tmp_path, demo_run):
+    # registry.py lets an estimator add to result.signals itself: it takes the
+    # time base of the recorder with as many rows, and round-trips
+    _, _, run = demo_run
+    res = RunDir(run).read_trial(0)["result"]
+    res.signals["theta_err"] = res.signals["joint.theta"] - 0.1
+    rd = RunDir(tmp_path / "copy").create()
+    rd.write_trial(res, 1.0)
+    back = rd.read_trial(0)
+    r2 = back["result"]
+    assert r2.recorder_of["theta_err"] == "command_rate" and r2.units["theta_err"] == "1"
+    np.testing.assert_array_equal(r2.signals["theta_err"], res.signals["joint.theta"] - 0.1)
+    np.testing.assert_array_equal(r2.time_of("theta_err"), np.arange(300) / 120.0)
+    assert r2.derived == ["theta_err"] and "joint.theta" not in r2.derived
+    with pytest.raises(ValueError, match="a recorded signal has that name"):
+        r2.add_signal("joint.theta", np.zeros(300))
