@@ -176,16 +176,22 @@ class System:
             for c in range(len(lay.columns)):
                 src_slot[(sname, c)] = new_slot(table[0, c] if table.shape[0] else 0.0)
         const_slot = {k: new_slot(v) for k, v in w.constants.items()}
+        src_of_slot = {k: sc for sc, k in src_slot.items()}
 
         # inputs of each instance
         inputs: dict[str, list[tuple[str, int, float, float]]] = {n: [] for n in w.instances}
         delays = []
+        # (slot, source, column): slots that start a trial at the source's first row
+        source_first_row = [(k, sname, c) for (sname, c), k in src_slot.items()]
+        self._source_first_row = source_first_row
         for ln in w.links:
             s = src_slot[(ln.src, ln.src_col)] if ln.src_kind == "source" else \
                 out_slot[(ln.src, ln.src_port)]
             if ln.delay:
                 d = new_slot(slots[s])
                 delays.append(DelayOps(w.periods[ln.dst], s, d))
+                if s in src_of_slot:
+                    source_first_row.append((d, *src_of_slot[s]))
                 s = d
             inputs[ln.dst].append((ln.dst_port, s, ln.gain, ln.offset))
         for (inst, port), s in const_slot.items():
@@ -334,6 +340,9 @@ class System:
         """Replace a source's table (the next trial's command), rows at its rate.
 
         A table longer than a trial is cut; a shorter one holds its last row.
+        Set it before :meth:`reset` (``run_trial(system, i, tables)`` does):
+        the reset starts the source's slots, and delayed connections from
+        it, at its first row.
         """
         if name not in self.tables:
             raise KeyError(f"no source '{name}' (sources: {', '.join(self.tables) or 'none'})")
@@ -351,7 +360,32 @@ class System:
         cur[n:] = t[n - 1] if n else 0.0
 
     def reset(self, trial_index: int = 0) -> None:
-        """Units back to their initial state; engine counters and signals to 0."""
+        """Back to the start of a trial: the state every trial starts from.
+
+        Units go back to their state right after initialization (FMUs:
+        :meth:`FmuUnit.reset`; Python units: ``reset()`` then
+        ``set_trial(trial_index)``); the engine's tick and recorder rows go
+        to 0; every signal slot goes back to its value when the System was
+        built (not to 0): an FMU output slot to the FMU's output after
+        initialization, a Python unit's output to its declared start, a
+        constant input to its constant. Source slots, and the slots of
+        ``delay: 1`` connections reading a source, take the first row of the
+        source's current table (:meth:`set_table` before the reset; the
+        player writes it at tick 0 anyway, the delayed consumer reads it at
+        its first step).
+
+        Why not zeros: a consumer running before its producer in the tick
+        order, or behind a delay, reads the slot before the producer's first
+        exchange of the trial; it must read the producer's initial value
+        (a joint at ``theta0``, not at 0 rad), and the same one in every
+        trial, so that trial ``i`` is bit-identical to trial 0 of a fresh
+        System (``tests/test_trial.py``).
+
+        Parameters
+        ----------
+        trial_index : int
+            Passed to the Python units' ``set_trial``.
+        """
         rebind = False
         for name, unit in self.units.items():
             if isinstance(unit, FmuUnit):
@@ -370,6 +404,9 @@ class System:
             self.signals[:] = self._initial_signals
             self.engine = Engine(self.program)
         self.engine.reset_counters()
+        for k, sname, c in self._source_first_row:
+            table = self.tables[sname]
+            self.signals[k] = table[0, c] if table.shape[0] else 0.0
 
     def finish(self) -> None:
         """End of a trial: units with a ``finish()`` (out-of-process units, whose

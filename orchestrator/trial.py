@@ -201,9 +201,9 @@ def run_trial(system, index: int = 0, tables: dict | None = None, progress=None)
     -------
     TrialResult
     """
-    system.reset(index)
     for name, table in (tables or {}).items():
         system.set_table(name, table)
+    system.reset(index)          # after the tables: slots start at their first rows
     eng, n = system.engine, system.n_ticks
     chunk = max(1, int(Fraction(CHUNK_S) * system.base_rate))
     error, k = None, 0

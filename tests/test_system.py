@@ -134,6 +134,50 @@ def test_delay_connection_reads_the_previous_step_and_gain_offset_apply(tmp_path
     np.testing.assert_array_equal(r.signals["scaled.echo"], 2.0 * u - 1.0)
 
 
+def test_a_delay_from_a_source_starts_at_the_played_tables_first_row(tmp_path):
+    # the table of this trial, not the one the System was built with: a new
+    # command must give the same trial as a System built with it
+    s = load(tmp_path, f"""
+        name: delay_table
+        duration_s: 1
+        units:
+          late: {{python: "{MOCK}:Sink", rate: 50}}
+        sources:
+          src: {{file: u.csv, time_column: t, rate: 50}}
+        connections:
+          - {{from: src.u, to: late.u, delay: 1}}
+        record:
+          r: {{rate: 50, signals: [src.u, late.echo]}}
+        """, files={"u.csv": ramp_csv(51, 50, lambda i: i * i)})
+    with System(s) as sys_:
+        u0 = run_trial(sys_).signals["src.u"]
+        new = (u0 + 100.0)[:, None]
+        r = run_trial(sys_, 1, {"src": new})
+        again = run_trial(sys_, 2)                 # the table stays set
+    assert r.signals["late.echo"][0] == 100.0      # not the built table's 0.0
+    np.testing.assert_array_equal(r.signals["late.echo"][1:], u0[:-1] + 100.0)
+    np.testing.assert_array_equal(again.signals["late.echo"], r.signals["late.echo"])
+
+
+def test_reset_restores_the_initial_slot_values_not_zeros(tmp_path):
+    # demo joint: theta0 = 1 rad (theta_true: the angle without the sensor's
+    # error); after a trial the joint has moved; reset puts the slot back at the
+    # FMU's output after initialization (what trial 0 saw)
+    s = load_scenario("scenarios/demo_joint.yaml")
+    with System(s) as sys_:
+        lay = sys_.layout["joint.theta_true"]
+        slot = sys_.program.recorders[lay.recorder].src[lay.cols][0]
+        built = sys_.signals[slot]
+        r0 = run_trial(sys_)
+        moved = sys_.signals[slot]
+        sys_.reset(1)
+        after = sys_.signals[slot]
+    assert built == pytest.approx(1.0, abs=1e-12)          # rad
+    assert abs(moved - built) > 1e-3                         # the trial moved the joint
+    assert after == built
+    assert r0.signals["joint.theta_true"][0] == built
+
+
 def test_replication_member_parameters_and_member_wise_connections(tmp_path):
     table = "name,k,worn\nalpha,1.0,true\nbeta,2.0,false\ngamma,4.0,true\n"
     data = "t,alpha,beta,gamma\n" + "".join(f"{i / 10},{i},{10 * i},{100 * i}\n" for i in range(11))
