@@ -81,6 +81,35 @@ def test_fmu_fed_an_invalid_value_reports_unit_time_status_and_its_log(tmp_path,
     np.testing.assert_array_equal(again.signals["joint.theta_true"], r.signals["joint.theta_true"])
 
 
+@pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
+def test_the_error_quotes_the_failing_fmus_log_not_the_newest_ones(tmp_path, builtin_fmus,
+                                                                   version):
+    # 'joint' is instantiated before 'bystander' (an FMU of the same model):
+    # the FMI 2 logger proxy of fmpy used to send joint's messages to bystander
+    path = builtin_fmus[("HydraulicJoint", version)]
+    s = load(tmp_path, f"""
+        name: two_fmus
+        duration_s: 0.5
+        units:
+          cmd: {{python: "{MOCK}:FailAt", rate: 1000, parameters: {{t_fail: 0.1, nan: 1}},
+                inputs: {{u: 0.02}}}}
+          joint: {{fmu: {path}, rate: 1000, parameters: {{theta0: 1.0}}}}
+          bystander: {{fmu: {path}, rate: 1000, inputs: {{valve_cmd: 0.0}}}}
+        connections:
+          - cmd.y -> joint.valve_cmd
+        record:
+          r: {{rate: 1000, signals: [joint.theta_true, bystander.theta_true]}}
+        """)
+    with System(s) as sys_:
+        r = run_trial(sys_)
+        bystander_log = list(sys_.units["bystander"].log_lines)
+        joint_log = list(sys_.units["joint"].log_lines)
+    assert r.status == "failed" and r.error.unit == "joint"
+    assert any("non-finite" in line and "valve_cmd" in line for line in r.error.log), r.error.log
+    assert any("valve_cmd" in line for line in joint_log)
+    assert not any("valve_cmd" in line for line in bystander_log), bystander_log
+
+
 def test_reruns_are_bit_identical_and_the_seed_matters(tmp_path):
     s = load_scenario(DEMO)
     with System(s) as a:
