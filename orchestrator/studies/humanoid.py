@@ -976,8 +976,10 @@ def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dic
                      f"on most joints | median {_fmt(man.get('median_error_reduction'), 'x')}, "
                      f"{man.get('n_joints_halved')} of {len(names)} joints at least 2x |")
     if mod and "median_error_reduction" in mod:
-        lines.append(f"| per-joint error reduction, degraded -> learnt from model | better "
-                     f"than from degraded | median {_fmt(mod.get('median_error_reduction'), 'x')}, "
+        what = "degraded -> learnt from model" if man else \
+            "first (model-inversion) trial -> best trial"
+        lines.append(f"| per-joint error reduction, {what} | better than from degraded | "
+                     f"median {_fmt(mod.get('median_error_reduction'), 'x')}, "
                      f"{mod.get('n_joints_halved')} of {len(names)} joints at least 2x |")
     lines.append("")
     if ident:
@@ -1034,18 +1036,21 @@ def _discussion(man, mod, nom, ident) -> list[str]:
                    f"{'lower' if better else 'higher'} "
                    f"({_fmt(mod['final_error'], ' mrad', 1e3)} vs "
                    f"{_fmt(man['final_error'], ' mrad', 1e3)}).")
-        for key, r in (("degraded", man), ("model-inversion", mod)):
-            m = r["metrics"]
-            if r["stopped_because"] == "error-increased":
-                out.append(f"- From the {key} start the stop rule fired after trial "
-                           f"{len(m)}: eq. (3) rose from {_fmt(m[-2], ' mrad', 1e3, 4)} to "
-                           f"{_fmt(m[-1], ' mrad', 1e3, 4)}, the best command is trial "
-                           f"{r['best_trial'] + 1}'s.")
-            elif r["stopped_because"] == "max-trials":
-                last = m[-1] / m[-2] - 1 if len(m) > 1 and m[-2] else math.nan
-                out.append(f"- From the {key} start eq. (3) never rose within the "
-                           f"{len(m)} trials allowed (last change {last:+.1%} per trial), so the "
-                           "paper's stop rule did not fire.")
+    for key, r in (("degraded", man), ("model-inversion", mod)):
+        if not r:
+            continue
+        m = r["metrics"]
+        if r["stopped_because"] == "error-increased":
+            out.append(f"- From the {key} start the stop rule fired after trial {len(m)}: "
+                       f"eq. (3) rose from {_fmt(m[-2], ' mrad', 1e3, 5)} to "
+                       f"{_fmt(m[-1], ' mrad', 1e3, 5)}, the best command is trial "
+                       f"{r['best_trial'] + 1}'s.")
+        elif r["stopped_because"] == "max-trials":
+            last = m[-1] / m[-2] - 1 if len(m) > 1 and m[-2] else math.nan
+            out.append(f"- From the {key} start eq. (3) never rose within the {len(m)} "
+                       f"trials allowed (last change {last:+.1%} per trial), so the paper's "
+                       "stop rule did not fire.")
+    if man or mod:
         out.append("- Why the simulation learns longer and further than the robot: it "
                    "repeats itself exactly from trial to trial (the sensor noise is seeded "
                    "per run, not per trial, and nothing else varies), so the P-type update "
@@ -1055,11 +1060,11 @@ def _discussion(man, mod, nom, ident) -> list[str]:
                    "separate these. On the real robot non-repeatable effects (sensor noise, "
                    "supply pressure, oil temperature, bus timing) presumably set a higher "
                    "floor, reached after 9-18 trials.")
-        if man.get("median_error_reduction") and man["median_error_reduction"] > 3:
-            out.append(f"- The per-joint error falls by a median "
-                       f"{man['median_error_reduction']:.1f}x instead of the paper's ~2x, for "
-                       "the same reason; the learnt motions end closer to the choreographed "
-                       f"one than the nominal robot's own motion ({_fmt(nom, ' mrad', 1e3)}).")
+    if man and (man.get("median_error_reduction") or 0) > 3:
+        out.append(f"- The per-joint error falls by a median {man['median_error_reduction']:.1f}x "
+                   "instead of the paper's ~2x, for the same reason; the learnt motions end "
+                   "closer to the choreographed one than the nominal robot's own motion "
+                   f"({_fmt(nom, ' mrad', 1e3)}).")
     if ident:
         out.append("- Identification: the fitted delay T holds the one-frame (8.3 ms) "
                    "communication delay of the link plus the spool, velocity-filter and 1 ms "
