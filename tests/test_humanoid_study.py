@@ -138,3 +138,16 @@ def test_model_inversion_start_beats_degraded_manual_command(study, identified):
     e_manual = joint_rms(ref.pos[:, idx] - study["theta_worn"][:, idx])
     # The inverted model undoes most of the worn joints' lag.
     assert np.all(e_model < 0.5 * e_manual), (e_model, e_manual)
+
+
+def test_unknown_stage_setting_is_named_with_the_closest_key(tmp_path):
+    from orchestrator.campaign import run_study
+    doc = yaml.safe_load((REPO / "scenarios" / "humanoid_wear.yaml").read_text())
+    doc["sets"]["joints"]["table"] = str(REPO / "plants" / "humanoid" / "joints.csv")
+    doc["stages"] = [{"name": "choreography", "kind": "humanoid_choreography",
+                      "settings": {"seed": 0, "speed_fration": 0.5}}]
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    status, message = run_study(load_scenario(path), tmp_path / "out")
+    assert status == "failed"
+    assert "speed_fration" in message and "did you mean 'speed_fraction'" in message

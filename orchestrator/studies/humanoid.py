@@ -109,6 +109,20 @@ def _measured(result, name: str) -> np.ndarray:
     return y[:, None] if y.ndim == 1 else y
 
 
+def _settings(ctx, allowed: tuple[str, ...]) -> dict:
+    """The stage's settings, refusing unknown keys with the stage, key and the valid ones."""
+    import difflib
+    s = dict(ctx.settings or {})
+    bad = [k for k in s if k not in allowed]
+    if bad:
+        hints = [f"'{k}'" + (f" (did you mean '{m[0]}'?)" if (m := difflib.get_close_matches(
+            k, allowed, 1)) else "") for k in bad]
+        raise ValueError(f"{ctx.scenario.path}: stages[{ctx.stage.name}].settings: unknown "
+                         f"key(s) {', '.join(hints)} for kind '{ctx.stage.kind}' "
+                         f"(valid: {', '.join(allowed)})")
+    return s
+
+
 def _manifest(ctx, system) -> None:
     """manifest.json of a stage that runs trials (scenario and FMU hashes, seeds)."""
     from orchestrator.system import derive_seed
@@ -145,9 +159,12 @@ def command_limits(robot, *, range_margin: float, rate_factor: float):
 # the manual command and the choreographed reference (sec. V-A)
 
 
+_CHOREOGRAPHY_KEYS = ('seed', 'source', 'port', 'set', 'margin', 'speed_fraction', 'hold')
+
+
 @register_stage("humanoid_choreography")
 def choreography_stage(ctx) -> dict:
-    """The animator's manually tuned command: :func:`plants.humanoid.choreograph`.
+    """The animator's manually tuned command: :func:`plants.humanoid.choreography.choreograph`.
 
     Settings: ``seed`` (int), ``source`` (command source, default ``command``),
     ``port`` (default ``theta_c``), ``set`` (default ``joints``) and the
@@ -155,7 +172,7 @@ def choreography_stage(ctx) -> dict:
     ``speed_fraction``, ``hold``). Writes ``manual_command.csv`` (t, one
     column per joint, rad/m) and returns the command table.
     """
-    s = ctx.settings
+    s = _settings(ctx, _CHOREOGRAPHY_KEYS)
     source, port = s.get("source", "command"), s.get("port", "theta_c")
     robot = robot_of(ctx.scenario, s.get("set", SET))
     rate = float(ctx.scenario.sources[source].rate)
@@ -175,6 +192,9 @@ def choreography_stage(ctx) -> dict:
     return {"tables": {source: source_table(ctx.scenario, source, port, robot.names, table)}}
 
 
+_REFERENCE_KEYS = ('command', 'reference', 'measured', 'set', 'cutoff_hz', 'order', 'difference')
+
+
 @register_stage("humanoid_reference")
 def reference_stage(ctx) -> dict:
     """Nominal run of the manual command and the choreographed motion (sec. V-A).
@@ -190,7 +210,7 @@ def reference_stage(ctx) -> dict:
     """
     from controllers.identification import choreographed_reference
     from controllers.ilc import error_metric, joint_rms
-    s = ctx.settings
+    s = _settings(ctx, _REFERENCE_KEYS)
     csrc, cport = _source(ctx.scenario, s.get("command", "command.theta_c"), "command")
     rsrc, rport = _source(ctx.scenario, s.get("reference", "reference.theta_d"), "reference")
     measured = s.get("measured", "joint.theta")
@@ -314,6 +334,13 @@ def _fit_joint(args):
     return name, white, chirp, stepd
 
 
+_IDENTIFICATION_KEYS = ('command', 'measured', 'set', 'lead_in_s', 'white_s', 'settle_s',
+                        'white_amplitude', 'white_bandwidth_hz', 'chirp_amplitude', 'chirp_f1_hz',
+                        'step_amplitude', 'step_at_s', 'seed', 'max_delay_s', 'prefilter_hz',
+                        'prefilter_order', 'fit_offset', 'step_threshold', 'param_tolerance',
+                        'delay_tolerance', 'workers')
+
+
 @register_stage("humanoid_identification")
 def identification_stage(ctx) -> dict:
     """Identify eq. (2) on every joint and check it as the paper does (sec. IV-B).
@@ -335,7 +362,7 @@ def identification_stage(ctx) -> dict:
     ``fit_offset``, ``step_threshold``; ``param_tolerance``,
     ``delay_tolerance``; ``workers`` (processes for the fits).
     """
-    s = ctx.settings
+    s = _settings(ctx, _IDENTIFICATION_KEYS)
     csrc, cport = _source(ctx.scenario, s.get("command", "command.theta_c"), "command")
     measured = s.get("measured", "joint.theta")
     robot = robot_of(ctx.scenario, s.get("set", SET))
@@ -416,6 +443,10 @@ def _fit_dict(f) -> dict:
 # model-inversion start (sec. IV-B, V-A)
 
 
+_MODEL_INVERSION_KEYS = ('reference_from', 'model_from', 'command', 'extra_advance_s',
+                         'range_margin', 'rate_factor', 'set')
+
+
 @register_stage("humanoid_model_inversion")
 def model_inversion_stage(ctx) -> dict:
     """Initial command from eq. (2) inverted on the choreographed motion.
@@ -432,7 +463,7 @@ def model_inversion_stage(ctx) -> dict:
     """
     from controllers.identification import SopdtFit, invert_sopdt
     from controllers.ilc import enforce_limits
-    s = ctx.settings
+    s = _settings(ctx, _MODEL_INVERSION_KEYS)
     csrc, cport = _source(ctx.scenario, s.get("command", "command.theta_c"), "command")
     robot = robot_of(ctx.scenario, s.get("set", SET))
     ref_stage, model_stage = s.get("reference_from", "nominal"), s.get("model_from", "identification")
@@ -542,6 +573,10 @@ class HumanoidIlc:
 # learning-gain sweep on one joint (sec. V-B)
 
 
+_GAMMA_SWEEP_KEYS = ('gammas', 'trials', 'reference_from', 'command_from', 'cutoff_hz', 'order',
+                     'lead', 'range_margin', 'rate_factor', 'command', 'measured', 'set')
+
+
 @register_stage("humanoid_gamma_sweep")
 def gamma_sweep_stage(ctx) -> dict:
     """Learning curves of one joint for a few learning gains (sec. V-B).
@@ -559,7 +594,7 @@ def gamma_sweep_stage(ctx) -> dict:
     ``rate_factor``, ``command``, ``measured``, ``set``.
     """
     from controllers.ilc import error_metric, ptype_update
-    s = ctx.settings
+    s = _settings(ctx, _GAMMA_SWEEP_KEYS)
     csrc, cport = _source(ctx.scenario, s.get("command", "command.theta_c"), "command")
     measured = s.get("measured", "joint.theta")
     robot = robot_of(ctx.scenario, s.get("set", SET))
@@ -817,6 +852,10 @@ def figure_joint_rms(run_dir: Path, summary: dict, out_dir: Path) -> list:
     return [out]
 
 
+_REPORT_KEYS = ('nominal', 'identification', 'campaigns', 'gamma_sweep', 'fig7_joints',
+                'fig7_window')
+
+
 @register_stage("humanoid_report")
 def report_stage(ctx) -> dict:
     """Headline numbers beside the paper's, figures, and the campaign summary keys.
@@ -829,7 +868,7 @@ def report_stage(ctx) -> dict:
     ``plots/*.png`` and ``report.md`` in its run directory and copies the
     report to the study directory.
     """
-    s = ctx.settings
+    s = _settings(ctx, _REPORT_KEYS)
     study = ctx.rundir.path.parent
     plots = ctx.rundir.path / "plots"
     plots.mkdir(parents=True, exist_ok=True)
