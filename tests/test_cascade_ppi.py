@@ -6,11 +6,15 @@ zero-order-held torque at Ts = 4 ms (the IRC5 axis rate).
 """
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from fmus.slave import Slave
+sys.path.insert(0, str(Path(__file__).parent))  # the test helpers
+from fmu_slave import Slave  # noqa: E402
 
 VERSIONS = pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
 TS = 0.004  # s

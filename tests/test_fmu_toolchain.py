@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import shutil
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -21,7 +22,8 @@ from fmpy.validation import validate_fmu
 from fmus.build import BUILTIN_MODELS, FmuBuildError, build_fmu, read_table
 from fmus.model_description import CAUSALITY, VARIABILITY
 from fmus.si_units import BASE_NAMES, base_unit
-from fmus.slave import FMICallException, Slave
+sys.path.insert(0, str(Path(__file__).parent))  # the test helpers
+from fmu_slave import FMICallException, Slave  # noqa: E402
 
 VERSIONS = pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
 AVAILABLE = [n for n, d in BUILTIN_MODELS.items() if (d / "model.c").is_file()]

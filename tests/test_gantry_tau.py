@@ -3,6 +3,8 @@ accuracy, sensors, reset, trajectory. Seed 001, sections 2-4."""
 from __future__ import annotations
 
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +15,8 @@ from plants.gantry_tau.params import GantryParams
 from plants.gantry_tau.sensors import G0, Accelerometer
 from plants.gantry_tau.trajectory import square_path
 from plants.gantry_tau.unit import OUTPUTS, GantryTauUnit
+
+sys.path.insert(0, str(Path(__file__).parent))  # the test helpers
 
 
 # -- resonances (section 4.2) -------------------------------------------------------
@@ -75,7 +79,7 @@ def test_motor_rates_match_finite_difference():
 def _closed_loop_square(speed=0.1, seed=0):
     """Two CascadePPI FMUs at 250 Hz on the mechanism at 1 kHz, rigid-IK references."""
     from fmus.build import builtin_fmu
-    from fmus.slave import Slave
+    from fmu_slave import Slave
     tr = square_path(speed=speed, fs=250.0)
     kin = Kinematics()
     q, qd = tr.motor_refs(kin)

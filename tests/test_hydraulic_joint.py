@@ -14,18 +14,17 @@ import csv
 import math
 import re
 import shutil
-from ctypes import byref
 from pathlib import Path
 
 import numpy as np
 import pytest
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import extract, read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
-from fmpy.logging import addLoggerProxy
 from scipy import optimize, signal
+
+from orchestrator.units import drop_fmi2_route, fmi2_callbacks
 
 from plants.hydraulic_joint.presets import PRESETS
 from plants.hydraulic_joint.substep import stable_substep
@@ -46,13 +45,12 @@ class Slave:
         cls = FMU2Slave if version == 2 else FMU3Slave
         self.fmu = cls(guid=self.md.guid, unzipDirectory=self.dir,
                        modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName="u")
+        self._route = None
         if version == 2:
-            self._cb = fmi2CallbackFunctions()
-            self._cb.logger = fmi2CallbackLoggerTYPE(
-                lambda env, name, status, category, message: self.log.append(message.decode()))
-            self._cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            self._cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(self._cb))  # formats the variadic message in C
+            # the process-wide FMI 2 logger (fmpy's proxy keeps only one), routed
+            # to self.log by componentEnvironment: an own addLoggerProxy here would
+            # take over every other instance's messages and leave them a freed callback
+            self._cb, self._route = fmi2_callbacks(self.log, name="u")
             self.fmu.instantiate(callbacks=self._cb, loggingOn=True)
         else:
             self.fmu.instantiate(loggingOn=True, logMessage=lambda env, status, category, message:
@@ -98,6 +96,8 @@ class Slave:
         except Exception:  # already in error state: freeing is all that is left
             pass
         self.fmu.freeInstance()
+        if self._route is not None:
+            drop_fmi2_route(self._route)
         shutil.rmtree(self.dir, ignore_errors=True)
 
 

@@ -1,10 +1,14 @@
 """ValveController against eq. (1) of seed 000 section III-B computed in numpy."""
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
-from fmus.slave import FMICallException, Slave
+sys.path.insert(0, str(Path(__file__).parent))  # the test helpers
+from fmu_slave import FMICallException, Slave  # noqa: E402
 
 VERSIONS = pytest.mark.parametrize("version", [2, 3], ids=["fmi2", "fmi3"])
 H = 1e-3  # s, the 1 kHz low-level rate

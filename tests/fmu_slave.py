@@ -1,19 +1,31 @@
-"""A thin FMI-version-independent wrapper over fmpy's co-simulation slaves.
+"""Test helper: a thin FMI-version-independent wrapper over fmpy's co-simulation slaves.
 
-Used by the toolchain tests (and handy in a REPL): one class for FMI 2.0 and
-3.0 archives that captures the FMU's log messages, addresses variables by
-name and raises ``fmpy.fmi1.FMICallException`` on an error status as fmpy
-does. It is not the orchestrator's hot-path unit (see ``orchestrator/``).
+Used by the FMU tests (and handy in a REPL): one class for FMI 2.0 and 3.0
+archives that captures the FMU's log messages, addresses variables by name
+and raises ``fmpy.fmi1.FMICallException`` on an error status as fmpy does.
+It is not the orchestrator's hot-path unit (see ``orchestrator/units.py``).
+
+FMI 2 log messages go through :func:`orchestrator.units.fmi2_callbacks`, the
+one process-wide logger that routes each message by ``componentEnvironment``:
+fmpy's ``addLoggerProxy`` keeps a single Python logger for all FMI 2
+instances, so a helper registering its own would take the messages of every
+other instance (``FmuUnit`` included) and leave them a freed callback once
+it is closed. FMI 3 instances get their own callback from fmpy.
+
+It lives in ``tests/`` (was ``fmus/slave.py``) because ``fmus/`` is
+packaging and does not import ``orchestrator``; test modules import it
+after putting ``tests/`` on ``sys.path``.
 """
 from __future__ import annotations
 
 import shutil
 import tempfile
-from ctypes import byref
 from pathlib import Path
 
 import fmpy
 from fmpy.fmi1 import FMICallException
+
+from orchestrator.units import _append, drop_fmi2_route, fmi2_callbacks
 
 __all__ = ["Slave", "FMICallException"]
 
@@ -49,7 +61,9 @@ class Slave:
         self.md = fmpy.read_model_description(str(fmu))
         self.version = int(self.md.fmiVersion[0])
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
-        self.messages: list[tuple[int, str]] = []
+        # "[Status] category: message" lines, as FmuUnit.log_lines
+        self.messages: list[str] = []
+        self._route = None
         self._owner = share_with is None
         if share_with is None:
             self._dir = tempfile.mkdtemp(prefix="ilc-slave-")
@@ -59,34 +73,27 @@ class Slave:
         kw = dict(guid=self.md.guid, unzipDirectory=self._dir,
                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance_name)
         if self.version == 2:
-            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
-                                   fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE)
-            from fmpy.fmi1 import calloc, free
-            from fmpy.logging import addLoggerProxy
+            from fmpy.fmi2 import FMU2Slave
             self.fmu = FMU2Slave(**kw)
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(self._log2)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(cb))
-            self._callbacks = cb
-            self.fmu.instantiate(callbacks=cb, loggingOn=logging_on)
+            self._callbacks, self._route = fmi2_callbacks(self.messages, name=instance_name)
+            try:
+                self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging_on)
+            except Exception:
+                drop_fmi2_route(self._route)
+                raise
         else:
             from fmpy.fmi3 import FMU3Slave
             self.fmu = FMU3Slave(**kw)
             self.fmu.instantiate(loggingOn=logging_on, logMessage=self._log3)
         self.time = 0.0
 
-    def _log2(self, env, name, status, category, message):
-        self.messages.append((status, message.decode()))
-
     def _log3(self, env, status, category, message):
-        self.messages.append((status, message.decode()))
+        _append(self.messages, status, category, message)
 
     @property
     def log_text(self) -> str:
         """All captured messages, one per line."""
-        return "\n".join(m for _, m in self.messages)
+        return "\n".join(self.messages)
 
     def set(self, **values: float) -> None:
         """Set variables by name (SI values)."""
@@ -154,5 +161,8 @@ class Slave:
         try:
             self.fmu.freeInstance()
         finally:
+            if self._route is not None:
+                drop_fmi2_route(self._route)
+                self._route = None
             if self._owner:
                 shutil.rmtree(self._dir, ignore_errors=True)
