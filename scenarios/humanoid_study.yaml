@@ -11,6 +11,7 @@
 #   wear_from_manual  ILC on the worn robot from the manual command (sec. V-A, scenario 1)
 #   wear_from_model   ILC on the worn robot from the model-inversion command (scenario 2)
 #   gamma_sweep       learning gain on the left elbow bend alone (sec. V-B)
+#   noise_floor       experiment: the stop rule with repeatable vs per-trial sensor noise
 #   report            Fig. 4, Fig. 7, identification fits, report.md
 # Wear (sec. V-A): K_theta cut to a quarter on the 26 degradable joints (all but
 # the 10 fingers and the mouth). Units SI: rad, m (shoulders), s.
@@ -164,6 +165,25 @@ stages:
       command_from: choreography
       cutoff_hz: 2.0
       order: 2
+  - name: noise_floor                        # experiment for the report's discussion: does
+    kind: humanoid_noise_floor               # non-repeatable sensor noise fire the stop rule?
+    overrides:
+      sets: {joints: {members: [base_bend, torso_bend, l_arm_swing, l_elbow_bend, head_nod,
+                                l_index, mouth]}}
+      units:
+        joint:
+          parameters:
+            theta_noise: {column: theta_noise, scale: 10}   # 4 quantization steps std
+        valve:
+          parameters:
+            K_theta: {column: K_theta, scale: 0.25, where: degradable}
+    settings:
+      trials: 40
+      reference_from: nominal
+      command_from: choreography
+      gamma: 0.5
+      cutoff_hz: 2.0
+      order: 2
   - name: report
     kind: humanoid_report
     settings:
@@ -171,4 +191,5 @@ stages:
       identification: identification
       campaigns: {from_manual: wear_from_manual, from_model: wear_from_model}
       gamma_sweep: gamma_sweep
+      noise_floor: noise_floor
       fig7_joints: [l_elbow_bend, l_shoulder, head_nod]

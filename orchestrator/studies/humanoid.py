@@ -639,6 +639,70 @@ def gamma_sweep_stage(ctx) -> dict:
     return {"gammas": gammas, "curves": [curves[g] for g in gammas]}
 
 
+_NOISE_FLOOR_KEYS = ("trials", "reference_from", "command_from", "gamma", "cutoff_hz", "order",
+                     "lead", "range_margin", "rate_factor", "command", "measured", "set")
+
+
+@register_stage("humanoid_noise_floor")
+def noise_floor_stage(ctx) -> dict:
+    """Does non-repeatable sensor noise make the stop rule fire? (an experiment)
+
+    The simulated robot repeats itself exactly: every trial restores the FMUs
+    to one snapshot, sensor-noise generator included. This stage runs the ILC
+    of :class:`HumanoidIlc` from the manual command twice on the stage's
+    scenario (meant: a few worn joints, the position noise scaled up through
+    ``overrides``), with the stop rule of sec. IV-A: once with the same noise
+    every trial, once with a new noise seed per trial (a fresh System built
+    from ``seed + trial``). Settings: ``trials`` (cap), ``gamma``,
+    ``cutoff_hz``, ``order``, ``lead``, ``range_margin``, ``rate_factor``,
+    ``reference_from``, ``command_from``, ``command``, ``measured``, ``set``.
+    """
+    import copy as _copy
+    from controllers.ilc import StopRule, error_metric, ptype_update
+    s = _settings(ctx, _NOISE_FLOOR_KEYS)
+    csrc, cport = _source(ctx.scenario, s.get("command", "command.theta_c"), "command")
+    measured = s.get("measured", "joint.theta")
+    robot = robot_of(ctx.scenario, s.get("set", SET))
+    ref_out = ctx.outputs[s.get("reference_from", "nominal")]
+    idx = [list(ref_out["names"]).index(n) for n in robot.names]
+    ref = np.asarray(ref_out["pos"])[:, idx]
+    manual = np.asarray(ctx.outputs[s.get("command_from", "choreography")]["tables"][csrc])[:, idx]
+    fs = float(ctx.scenario.sources[csrc].rate)
+    lim = command_limits(robot, range_margin=float(s.get("range_margin", 0.02)),
+                         rate_factor=float(s.get("rate_factor", 2.0)))
+    n_trials = int(s.get("trials", 40))
+    t0 = time.monotonic()
+    runs = {}
+    for mode in ("repeatable", "per_trial"):
+        c, rule, curve = manual.copy(), StopRule(n_trials, None), []
+        for i in range(n_trials):
+            scen = ctx.scenario
+            if mode == "per_trial":
+                scen = _copy.copy(ctx.scenario)
+                scen.seed = int(ctx.scenario.seed) + 1 + i
+            with ctx.build_system(scen) as system:
+                if i == 0 and mode == "repeatable":
+                    _manifest(ctx, system)
+                table = source_table(scen, csrc, cport, robot.names, c, base=system.tables[csrc])
+                res = ctx.run_trial(system, i, {csrc: table})
+            if res.status != "ok":
+                raise RuntimeError(f"noise-floor trial {i} ({mode}) failed: {res.error}")
+            e = ref[: len(c)] - _measured(res, measured)
+            curve.append(error_metric(e))
+            if rule.observe(curve[-1]):
+                break
+            c = ptype_update(c, e, gamma=float(s.get("gamma", 0.5)), fs=fs,
+                             cutoff_hz=s.get("cutoff_hz", 2.0), order=int(s.get("order", 2)),
+                             lead=int(s.get("lead", 0)), limits=lim).command
+        runs[mode] = {"metrics": curve, "stopped_because": rule.stopped_because,
+                      "best_trial": rule.best_index, "trials": len(curve)}
+    ctx.rundir.write_summary({
+        "scenario": ctx.scenario.name, "trials": [], "best_trial": None,
+        "stopped_because": "max-trials", "wall_time_s": time.monotonic() - t0,
+        "joints": list(robot.names), "runs": runs})
+    return {"runs": runs}
+
+
 # ------------------------------------------------------------------------------------------
 # results: summary keys, figures, report (sec. V-B)
 
@@ -852,7 +916,7 @@ def figure_joint_rms(run_dir: Path, summary: dict, out_dir: Path) -> list:
     return [out]
 
 
-_REPORT_KEYS = ('nominal', 'identification', 'campaigns', 'gamma_sweep', 'fig7_joints',
+_REPORT_KEYS = ('nominal', 'identification', 'campaigns', 'gamma_sweep', 'noise_floor', 'fig7_joints',
                 'fig7_window')
 
 
@@ -861,8 +925,8 @@ def report_stage(ctx) -> dict:
     """Headline numbers beside the paper's, figures, and the campaign summary keys.
 
     Settings: ``nominal`` (reference stage), ``identification``, ``campaigns``
-    (``{from_manual: stage, from_model: stage}``), ``gamma_sweep`` (optional
-    stage), ``fig7_joints`` (an elbow, a shoulder, the head), ``fig7_window``
+    (``{from_manual: stage, from_model: stage}``), ``gamma_sweep`` and
+    ``noise_floor`` (optional stages), ``fig7_joints`` (an elbow, a shoulder, the head), ``fig7_window``
     ([t0, t1] s of the zoomed Fig. 7). Adds ``humanoid`` results (see
     :func:`campaign_results`) to each campaign's summary.json, writes
     ``plots/*.png`` and ``report.md`` in its run directory and copies the
@@ -914,6 +978,9 @@ def report_stage(ctx) -> dict:
         ident_dir = study / s["identification"]
         ident = json.loads((ident_dir / "summary.json").read_text())
         figs.append(figure_identification(ident_dir, joints, plots / "identification_fit.png"))
+    floor = None
+    if s.get("noise_floor") and (study / s["noise_floor"] / "summary.json").is_file():
+        floor = json.loads((study / s["noise_floor"] / "summary.json").read_text())
     sweep = None
     if s.get("gamma_sweep") and (study / s["gamma_sweep"] / "summary.json").is_file():
         sweep = json.loads((study / s["gamma_sweep"] / "summary.json").read_text())
@@ -926,7 +993,7 @@ def report_stage(ctx) -> dict:
         pd.mkdir(exist_ok=True)
         figs += figure_joint_rms(study / stage, summ, pd)
     stage_times = {k: v for k, v in _stage_times(study).items() if k != ctx.rundir.path.name}
-    text = report_markdown(results, nominal, ident, sweep, stage_times, figs, study)
+    text = report_markdown(results, nominal, ident, sweep, stage_times, figs, study, floor)
     (ctx.rundir.path / "report.md").write_text(text)
     shutil.copyfile(ctx.rundir.path / "report.md", study / "report.md")
     headline = {k: {kk: v for kk, v in r.items() if kk not in ("metrics",
@@ -966,7 +1033,8 @@ def _fmt(v, unit="", scale=1.0, digits=3):
 
 
 def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dict | None,
-                    stage_times: dict, figures: list, study: Path) -> str:
+                    stage_times: dict, figures: list, study: Path,
+                    floor: dict | None = None) -> str:
     """report.md of the study: the simulated headline numbers beside the paper's."""
     man, mod = results.get("from_manual"), results.get("from_model")
     nom = nominal.get("nominal_error")
@@ -1032,6 +1100,25 @@ def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dic
                   + f". The step delay is within {ident['delay_tolerance']:.0%} of the "
                   f"white-noise T on {ok_t} joints (paper: all).", ""]
     lines += _discussion(man, mod, nom, ident)
+    if floor:
+        r, p = floor["runs"]["repeatable"], floor["runs"]["per_trial"]
+        lines += ["## Experiment: non-repeatable sensor noise", "",
+                  f"On {', '.join(floor['joints'])} (worn, position noise as set in the "
+                  "stage's overrides), ILC from the manual command with the stop rule: with "
+                  f"the same noise every trial it ran {r['trials']} trials "
+                  f"({r['stopped_because']}); with a new noise seed per trial "
+                  f"{p['trials']} ({p['stopped_because']}, best trial "
+                  f"{(p['best_trial'] or 0) + 1}). Final eq. (3): "
+                  f"{_fmt(r['metrics'][-1], ' mrad', 1e3)} vs {_fmt(p['metrics'][-1], ' mrad', 1e3)}.",
+                  ""]
+    if sweep:
+        last = {g: sweep["curves"][str(g)][-1] for g in sweep["gammas"]}
+        lines += ["## Learning gain on the left elbow bend", "",
+                  "RMS error after " + str(len(sweep["curves"][str(sweep["gammas"][0])]))
+                  + " trials: " + ", ".join(f"gamma {g:g}: {_fmt(v, ' mrad', 1e3)}"
+                                             for g, v in last.items())
+                  + ". Without trial-to-trial noise only the speed side of the paper's "
+                  "trade-off (speed against noise amplification) shows.", ""]
     lines += ["## Figures", ""]
     for f in figures:
         rel = Path(f).relative_to(study)
