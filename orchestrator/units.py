@@ -24,6 +24,7 @@ which :meth:`FmuUnit.reset` reports by returning True).
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import hashlib
 import importlib
@@ -170,6 +171,8 @@ def extracted_dir(path: Path) -> str:
     with _extract_lock:
         d = _extracted.get(digest)
         if d is None or not os.path.isdir(d):
+            if not _extracted:
+                atexit.register(cleanup_extracted)   # the unzipped binaries die with the process
             d = tempfile.mkdtemp(prefix=f"cosim_{Path(path).stem}_{digest}_")
             fmpy.extract(str(path), d)
             _extracted[digest] = d
