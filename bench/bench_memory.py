@@ -31,7 +31,6 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import humanoid_case as hc  # noqa: E402
@@ -39,7 +38,7 @@ import humanoid_case as hc  # noqa: E402
 
 def cycles(mode: str, slaves: hc.Slaves, n: int, seconds: float, n_cycles: int,
            every: int) -> list[tuple[int, float]]:
-    base_table = hc.command_table(n, seconds)
+    base_table = hc.command_table(hc.humanoid_joints(n), seconds)
     prog, eng = hc.engine_trial(slaves, base_table, seconds)
     readings = []
     t0 = time.perf_counter()
@@ -67,8 +66,9 @@ def orchestrator_cycles(tmp: str, n: int, seconds: float, fmi: int, n_cycles: in
 
     from orchestrator.trial import run_trial
     d = Path(tempfile.mkdtemp(prefix="orch_", dir=tmp))
-    base_table = hc.command_table(n, seconds)
-    orch = OrchestratorTrial(d, base_table, seconds, fmi)
+    joints = hc.humanoid_joints(n)
+    base_table = hc.command_table(joints, seconds)
+    orch = OrchestratorTrial(d, joints, base_table, seconds, fmi)
     readings = []
     t0 = time.perf_counter()
     try:
@@ -101,7 +101,7 @@ def main(argv=None):
           f"{args.seconds:g} s trials, {args.cycles} cycles per mode")
     with tempfile.TemporaryDirectory(prefix="bench_memory_") as tmp:
         joint, ctrl = hc.find_fmus(args.fmu_dir, args.fmi, tmp)
-        slaves = hc.Slaves(joint, ctrl, args.joints)
+        slaves = hc.Slaves(joint, ctrl, args.joints, hc.humanoid_joints(args.joints))
         slaves.snapshot()
         summary = []
         for mode in ("reuse", "rebuild"):

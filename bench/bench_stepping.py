@@ -51,19 +51,23 @@ seed: 1
 duration_s: {seconds!r}
 sets:
   joints:
-    members: [{members}]
+    table: joints.csv        # the bench's joints: rows of plants/humanoid/joints.csv
 units:
   joint:
     builtin: HydraulicJoint
     fmi_version: {fmi}
     for_each: joints
     rate: 1000
-    parameters: {{seed: 1}}        # the FMU default, as in the floor
+    parameters:
+      seed: 1                # the FMU default, as in the floor
+{joint_parameters}
   valve:
     builtin: ValveController
     fmi_version: {fmi}
     for_each: joints
     rate: 1000
+    parameters:
+{valve_parameters}
 sources:
   command:
     file: command.csv
@@ -82,19 +86,33 @@ record:
 """
 
 
+def write_joint_table(path: Path, joints: list) -> None:
+    """The scenario's set table: one row per bench joint, its plant and valve
+    parameters in the FMU variable names, SI, exact (``repr`` of the float)."""
+    keys = list(joints[0].plant) + list(joints[0].valve)
+    lines = [",".join(["name"] + keys)]
+    for j in joints:
+        values = {**j.plant, **j.valve}
+        lines.append(",".join([j.name] + [repr(float(values[k])) for k in keys]))
+    path.write_text("\n".join(lines) + "\n")
+
+
 class OrchestratorTrial:
     """The same case through the orchestrator's own API: scenario -> System ->
     run_trial (reset of every unit, chunked engine runs, signal collection)."""
 
-    def __init__(self, d: Path, table: np.ndarray, seconds: float, fmi: int):
+    def __init__(self, d: Path, joints: list, table: np.ndarray, seconds: float, fmi: int):
         from orchestrator.scenario import load_scenario
         from orchestrator.system import System
-        n = table.shape[1]
-        members = [f"j{j}" for j in range(n)]
+        members = [j.name for j in joints]
         np.savetxt(d / "command.csv", table, delimiter=",", comments="", fmt="%.17g",
                    header=",".join(f"theta_c_{m}" for m in members))
-        (d / "scenario.yaml").write_text(SCENARIO.format(seconds=seconds, fmi=fmi,
-                                                         members=", ".join(members)))
+        write_joint_table(d / "joints.csv", joints)
+        params = {k: "\n".join(f"      {p}: {{column: {p}}}" for p in getattr(joints[0], k))
+                  for k in ("plant", "valve")}
+        (d / "scenario.yaml").write_text(SCENARIO.format(
+            seconds=seconds, fmi=fmi, joint_parameters=params["plant"],
+            valve_parameters=params["valve"]))
         self.system = System(load_scenario(d / "scenario.yaml"))
         self.result = None
         self.index = 0
@@ -120,19 +138,24 @@ class OrchestratorTrial:
 class Case:
     """One (n joints, seconds) case, ready to be timed repeatedly."""
 
-    def __init__(self, joint, ctrl, n, seconds, tmp, exe, orchestrator=False):
+    def __init__(self, joint, ctrl, n, seconds, tmp, exe, orchestrator=False, physical=True):
+        """``physical``: give the instances the joint-table parameters (the
+        humanoid case); False for the overhead stress case (FMU defaults)."""
         self.n, self.seconds = n, seconds
-        self.table = hc.command_table(n, seconds)
+        joints = hc.humanoid_joints(n)
+        params = joints if physical else None
+        self.table = hc.command_table(joints, seconds)
         d = Path(tempfile.mkdtemp(prefix=f"case{n}_{seconds}_", dir=tmp))
-        self.orch = OrchestratorTrial(d, self.table, seconds, joint.version) \
+        self.orch = OrchestratorTrial(d, joints, self.table, seconds, joint.version) \
             if orchestrator else None
         cmd = d / "cmd.bin"
         self.table.tofile(cmd)
         self.rec_file = d / "floor_rec.bin"
         cfg = d / "floor.cfg"
-        cfg.write_text(hc.floor_config(joint, ctrl, n, seconds, str(cmd), str(self.rec_file)))
+        cfg.write_text(hc.floor_config(joint, ctrl, n, seconds, str(cmd), self.table.shape[0],
+                                       str(self.rec_file), params))
         self.floor_cmd = [exe, str(cfg)]
-        self.slaves = hc.Slaves(joint, ctrl, n)
+        self.slaves = hc.Slaves(joint, ctrl, n, params)
         self.slaves.snapshot()
         self.prog, self.engine = hc.engine_trial(self.slaves, self.table, seconds)
 
@@ -251,10 +274,11 @@ def print_times(times: dict, fmpy: tuple[float, float] | None, fmpy_T: float, T:
         print(f"ratio fmpy/floor: wall {fmpy[0] / fw:.1f}, cpu {fmpy[1] / fc:.1f} (vs floor min)")
 
 
-def side_by_side(joint, ctrl, n, T, reps, fmpy_T, tmp, exe, title, orchestrator=False):
+def side_by_side(joint, ctrl, n, T, reps, fmpy_T, tmp, exe, title, orchestrator=False,
+                 physical=True):
     """Floor, orchestrator, engine (interleaved) and the fmpy loop on one case."""
     print(f"\n## {title}", flush=True)
-    case = Case(joint, ctrl, n, T, tmp, exe, orchestrator=orchestrator)
+    case = Case(joint, ctrl, n, T, tmp, exe, orchestrator=orchestrator, physical=physical)
     times = interleaved(case, reps)
     print(check_same(case.floor_recording(), case.engine_recording(), "floor vs engine"))
     if case.orch is not None:
@@ -301,14 +325,14 @@ def main(argv=None):
         exe = build_floor(tmp)
         n, T = args.joints, args.seconds
         ref = side_by_side(joint, ctrl, n, T, args.reps, args.fmpy_seconds, tmp, exe,
-                           f"reference case: {n} {hc.JOINT} + {n} {hc.CTRL} at 1 kHz, {n} "
+                           f"reference case: {n} {hc.JOINT} + {n} {hc.CTRL} (joints.csv parameters) at 1 kHz, {n} "
                            f"commands at 120 Hz, {T:g} s; every joint's position and command "
                            f"recorded at 1 kHz", orchestrator=True)
         lj, lc = hc.find_fmus(args.fmu_dir, args.fmi, tmp, hc.LIGHT)
         side_by_side(lj, lc, n, T, args.reps, 5 * args.fmpy_seconds, tmp, exe,
                      f"overhead stress case: the same schedule with {2 * n} cheap {hc.CTRL} "
                      f"instances (humanoid_case.LIGHT; no scenario for it, so no "
-                     f"orchestrator trial), {T:g} s")
+                     f"orchestrator trial), {T:g} s", physical=False)
 
         t_cb, t_py, t_ret = python_callback_cost()
         print(f"\nPython-unit callback from the C loop: {t_cb * 1e6:.2f} us per call "

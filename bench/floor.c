@@ -14,6 +14,11 @@
  *     record y[j][0] (position) and cmd[row][j] (command) of every joint
  *     DoStep(t, h) every joint, then every controller
  *
+ * Start values (parameters) are set after instantiation, before
+ * initialization: the model's "start VR VALUE" lines for every instance,
+ * then its "unit_start J VR VALUE" lines for instance J (the per-joint
+ * parameters of plants/humanoid/joints.csv).
+ *
  * Usage: floor CONFIG   (key value lines, written by bench_stepping.py)
  * Prints "stepping_s <wall s> cpu_s <process CPU s>" for the stepping loop
  * only (instantiation and initialization excluded, as in the orchestrator
@@ -40,6 +45,11 @@ typedef struct {
     unsigned start_vr[256];
     double start_val[256];
     int n_start;
+    unsigned *ustart_unit, *ustart_vr;   /* per-instance start values */
+    double *ustart_val;
+    int n_ustart, cap_ustart;
+    unsigned *tmp_vr;                    /* start values of one instance */
+    double *tmp_val;
     void *dll;
     void *set, *get, *step;
 } model;
@@ -116,6 +126,19 @@ static void read_config(const char *path)
                                             &m->start_val[m->n_start]) != 2)
                 die("bad start line: %s", line);
             m->n_start++;
+        } else if (m && !strcmp(k, "unit_start")) {
+            if (m->n_ustart == m->cap_ustart) {
+                m->cap_ustart = m->cap_ustart ? 2 * m->cap_ustart : 256;
+                m->ustart_unit = realloc(m->ustart_unit, sizeof(unsigned) * (size_t)m->cap_ustart);
+                m->ustart_vr = realloc(m->ustart_vr, sizeof(unsigned) * (size_t)m->cap_ustart);
+                m->ustart_val = realloc(m->ustart_val, sizeof(double) * (size_t)m->cap_ustart);
+                if (!m->ustart_unit || !m->ustart_vr || !m->ustart_val)
+                    die("out of memory");
+            }
+            if (sscanf(val, "%u %u %lf", &m->ustart_unit[m->n_ustart], &m->ustart_vr[m->n_ustart],
+                       &m->ustart_val[m->n_ustart]) != 3)
+                die("bad unit_start line: %s", line);
+            m->n_ustart++;
         } else
             die("%s: unknown key '%s'", path, key);
     }
@@ -145,6 +168,28 @@ static void load(model *m)
     m->step = sym(m, version == 2 ? "fmi2DoStep" : "fmi3DoStep");
 }
 
+/* the start values of instance i: the model's, then the instance's own */
+static int starts_of(model *m, int i)
+{
+    int n = 0;
+    if (!m->tmp_vr) {
+        m->tmp_vr = malloc(sizeof(unsigned) * (size_t)(m->n_start + m->n_ustart + 1));
+        m->tmp_val = malloc(sizeof(double) * (size_t)(m->n_start + m->n_ustart + 1));
+        if (!m->tmp_vr || !m->tmp_val)
+            die("out of memory");
+    }
+    for (int k = 0; k < m->n_start; k++, n++) {
+        m->tmp_vr[n] = m->start_vr[k];
+        m->tmp_val[n] = m->start_val[k];
+    }
+    for (int k = 0; k < m->n_ustart; k++)
+        if (m->ustart_unit[k] == (unsigned)i) {
+            m->tmp_vr[n] = m->ustart_vr[k];
+            m->tmp_val[n++] = m->ustart_val[k];
+        }
+    return n;
+}
+
 static fmi2CallbackFunctions cb2 = {log_fmi2, calloc, free, NULL, NULL};
 
 static void *instantiate(model *m, int i, const char *kind)
@@ -156,8 +201,8 @@ static void *instantiate(model *m, int i, const char *kind)
             name, fmi2CoSimulation, m->token, m->resources, &cb2, fmi2False, fmi2False);
         if (!c)
             die("fmi2Instantiate %s failed", name);
-        if (m->n_start &&
-            ((fmi2SetRealTYPE *)m->set)(c, m->start_vr, (size_t)m->n_start, m->start_val) > fmi2Warning)
+        int ns = starts_of(m, i);
+        if (ns && ((fmi2SetRealTYPE *)m->set)(c, m->tmp_vr, (size_t)ns, m->tmp_val) > fmi2Warning)
             die("%s: setting start values failed", name);
         if (((fmi2SetupExperimentTYPE *)sym(m, "fmi2SetupExperiment"))(c, fmi2False, 0, 0,
                                                                         fmi2False, 0) > fmi2Warning ||
@@ -171,9 +216,9 @@ static void *instantiate(model *m, int i, const char *kind)
         log_fmi3, NULL);
     if (!c)
         die("fmi3InstantiateCoSimulation %s failed", name);
-    if (m->n_start &&
-        ((fmi3SetFloat64TYPE *)m->set)(c, m->start_vr, (size_t)m->n_start, m->start_val,
-                                        (size_t)m->n_start) > fmi3Warning)
+    int ns = starts_of(m, i);
+    if (ns && ((fmi3SetFloat64TYPE *)m->set)(c, m->tmp_vr, (size_t)ns, m->tmp_val, (size_t)ns)
+              > fmi3Warning)
         die("%s: setting start values failed", name);
     if (((fmi3EnterInitializationModeTYPE *)sym(m, "fmi3EnterInitializationMode"))(
             c, fmi3False, 0, 0, fmi3False, 0) > fmi3Warning ||

@@ -12,11 +12,23 @@ controllers; so a joint's valve command is the controller output of the
 previous step (one 1 ms tick of loop latency, as in the protocol's phase 2).
 Every joint's position and command are recorded at 1 kHz.
 
-All joints use the FMU's default parameters (the elbow preset) and the same
-seed; the command of joint j is a smooth sinusoid around the default start
-position ``theta0`` = 1.0 rad with amplitude 0.3 rad and period 2 + j/10 s, so
-each joint moves differently. The FMU cost does not depend on these choices
-(fixed internal RK4 substeps).
+Joint j is row ``j mod 37`` of the humanoid's joint table
+``plants/humanoid/joints.csv`` (loaded by ``plants.humanoid.robot``): its
+HydraulicJoint parameters (range, inertia, actuator, sensor noise, ``h_int``)
+and its nominal ValveController gains, as in the humanoid study
+(``scenarios/humanoid_study.yaml``); every joint keeps the FMU's noise seed 1.
+With these parameters the HydraulicJoint's default Rodas3 integrator needs
+1-3 substeps per 1 ms step, so 30 s of the 74 FMUs cost about a second: the
+cost that the orchestrator's overhead is compared with. For more than 37
+joints the table is cycled (member names get a ``_k`` suffix).
+
+The command of joint j (:func:`command_table`) is a raised cosine from its
+rest pose ``theta0`` towards the farther end of its range, period
+2 + (j mod 37)/10 s: smooth, inside the range (80 % of the way to the end at
+most) and at most half the joint's rated speed, and stationary, so that
+the cost per simulated second does not depend on the trial length (the
+study's choreography holds the rest pose for the first second and varies
+over the 30 s, which would blur the scaling runs).
 
 The FMUs come from ``--fmu-dir`` (any ``HydraulicJoint*.fmu`` /
 ``ValveController*.fmu`` in it with the requested FMI version) or the
@@ -29,7 +41,7 @@ import os
 import sys
 import tempfile
 import zipfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from fractions import Fraction
 from pathlib import Path
 
@@ -40,6 +52,7 @@ sys.path.insert(0, str(REPO))
 
 from orchestrator.engine import Engine, binding_from_slave  # noqa: E402
 from orchestrator.protocol import PlayerOps, Program, RecorderOps, UnitOps  # noqa: E402
+from plants.humanoid.robot import Joint, load_robot  # noqa: E402
 
 JOINT, CTRL = "HydraulicJoint", "ValveController"
 UNIT_RATE, CMD_RATE = Fraction(1000), Fraction(120)
@@ -137,22 +150,50 @@ def _builtin_fmus(version: int) -> list[str]:
     return [str(builtin_fmu(name, version)) for name in (JOINT, CTRL)]
 
 
-def command_table(n_joints: int, seconds: float) -> np.ndarray:
-    """Position commands at 120 Hz, rad: (rows, n_joints), C-contiguous."""
+def humanoid_joints(n: int) -> list[Joint]:
+    """``n`` joints of ``plants/humanoid/joints.csv`` in table order, cycled
+    past 37; names stay unique (``l_elbow_bend_1`` for the second round)."""
+    robot = load_robot()
+    k = len(robot)
+    return [replace(robot.joints[j % k],
+                    name=robot.joints[j % k].name + (f"_{j // k}" if j >= k else ""))
+            for j in range(n)]
+
+
+def command_table(joints: list[Joint], seconds: float) -> np.ndarray:
+    """Position commands at 120 Hz, rad (m for the linear joints):
+    (rows, n_joints), C-contiguous; ``rows = int(seconds * 120) + 1``.
+
+    Joint j: ``theta0 + s A (1 - cos(2 pi t / P)) / 2`` with ``P = 2 + (j mod
+    37)/10`` s, ``s`` the direction of the farther range end at distance
+    ``d`` from ``theta0``, ``A = min(0.8 d, 0.5 rate_max P / pi)`` (peak speed
+    ``A pi / P`` at most half the rated speed ``rate_max``, rad/s or m/s).
+    """
     rows = int(seconds * 120) + 1
     t = np.arange(rows)[:, None] / 120.0
-    period = 2.0 + np.arange(n_joints)[None, :] / 10.0
-    return np.ascontiguousarray(1.0 + 0.3 * np.sin(2 * np.pi * t / period))
+    theta0 = np.array([j.rest for j in joints])
+    up = np.array([j.upper for j in joints]) - theta0
+    down = theta0 - np.array([j.lower for j in joints])
+    sign = np.where(up >= down, 1.0, -1.0)
+    period = 2.0 + (np.arange(len(joints)) % 37) / 10.0
+    amp = np.minimum(0.8 * np.maximum(up, down),
+                     0.5 * np.array([j.rate_max for j in joints]) * period / np.pi)
+    return np.ascontiguousarray(
+        theta0 + sign * amp * 0.5 * (1.0 - np.cos(2 * np.pi * t / period)))
 
 
 class Slaves:
     """N joint and N controller fmpy slaves, instantiated and initialized."""
 
     def __init__(self, joint: FmuFile, ctrl: FmuFile, n: int,
-                 joint_start: dict[str, float] | None = None):
+                 params: list[Joint] | None = None):
+        """``params``: the joint-table rows whose plant/valve parameters the
+        joint/controller instances get (None: the FMU defaults)."""
         self.joint_file, self.ctrl_file = joint, ctrl
-        self.joints = [self._make(joint, f"joint{j}", joint_start) for j in range(n)]
-        self.ctrls = [self._make(ctrl, f"ctrl{j}") for j in range(n)]
+        self.joints = [self._make(joint, f"joint{j}", params[j].plant if params else None)
+                       for j in range(n)]
+        self.ctrls = [self._make(ctrl, f"ctrl{j}", params[j].valve if params else None)
+                      for j in range(n)]
         self.states = None
 
     @staticmethod
@@ -228,11 +269,11 @@ def build_program(slaves: Slaves, table: np.ndarray, seconds: float) -> Program:
 
 
 def floor_config(joint: FmuFile, ctrl: FmuFile, n: int, seconds: float, cmd_file: str,
-                 rec_file: str, joint_start: dict[str, float] | None = None) -> str:
-    """The key-value config read by bench/floor.c."""
+                 cmd_rows: int, rec_file: str, params: list[Joint] | None = None) -> str:
+    """The key-value config read by bench/floor.c; ``params`` as in :class:`Slaves`."""
     lines = [f"fmi {joint.version}", f"units {n}", f"steps {int(round(seconds * 1000))}",
              f"h {H!r}", f"unit_ticks {UNIT_TICKS}", f"cmd_ticks {CMD_TICKS}",
-             f"cmd_rows {command_table(n, seconds).shape[0]}", f"cmd_file {cmd_file}",
+             f"cmd_rows {cmd_rows}", f"cmd_file {cmd_file}",
              f"record_file {rec_file}"]
     for key, f, ins, outs in (("joint", joint, joint.ins, joint.outs),
                               ("ctrl", ctrl, ctrl.ins, ctrl.outs)):
@@ -240,8 +281,10 @@ def floor_config(joint: FmuFile, ctrl: FmuFile, n: int, seconds: float, cmd_file
                   f"{key}_resources {f.resources()}",
                   f"{key}_in " + " ".join(str(f.vr[p]) for p in ins),
                   f"{key}_out " + " ".join(str(f.vr[p]) for p in outs)]
-    for name, value in (joint_start or {}).items():
-        lines.append(f"joint_start {joint.vr[name]} {float(value)!r}")
+    for j, p in enumerate(params or ()):
+        for key, f, values in (("joint", joint, p.plant), ("ctrl", ctrl, p.valve)):
+            lines += [f"{key}_unit_start {j} {f.vr[name]} {float(v)!r}"
+                      for name, v in values.items()]
     return "\n".join(lines) + "\n"
 
 
