@@ -15,8 +15,9 @@ import yaml
 from controllers.identification import choreographed_reference, fit_sopdt, invert_sopdt
 from controllers.ilc import error_metric, joint_rms
 from orchestrator.scenario import load_scenario
-from orchestrator.studies.humanoid import (identification_commands, n_rows, robot_of,
-                                           source_table)
+from orchestrator.studies.humanoid.identification import identification_commands
+from orchestrator.studies.humanoid.joints import robot_of
+from orchestrator.studies.humanoid.tables import n_rows, source_table
 from orchestrator.system import System
 from orchestrator.trial import run_trial
 

@@ -1,0 +1,107 @@
+"""The ``humanoid_report`` stage: campaign summary keys, figures and report.md."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.registry import register_stage
+from orchestrator.rundir import write_json
+from orchestrator.studies.common import stage_settings, stage_summary
+from orchestrator.studies.humanoid.figures import (figure_gamma_sweep, figure_identification,
+                                                  figure_joint_rms, figure_joints,
+                                                  figure_learning_curves)
+from orchestrator.studies.humanoid.report import report_markdown
+from orchestrator.studies.humanoid.results import campaign_results, read_theta, stage_times
+
+
+_REPORT_KEYS = ('nominal', 'identification', 'campaigns', 'gamma_sweep', 'noise_floor', 'fig7_joints',
+                'fig7_window')
+
+
+@register_stage("humanoid_report")
+def report_stage(ctx) -> dict:
+    """Headline numbers beside the paper's, figures, and the campaign summary keys.
+
+    Settings: ``nominal`` (reference stage), ``identification``, ``campaigns``
+    (``{from_manual: stage, from_model: stage}``), ``gamma_sweep`` and
+    ``noise_floor`` (optional stages), ``fig7_joints`` (an elbow, a shoulder, the head), ``fig7_window``
+    ([t0, t1] s of the zoomed Fig. 7). Adds ``humanoid`` results (see
+    :func:`campaign_results`) to each campaign's summary.json, writes
+    ``plots/*.png`` and ``report.md`` in its run directory and copies the
+    report to the study directory.
+    """
+    s = stage_settings(ctx, _REPORT_KEYS)
+    study = ctx.rundir.path.parent
+    plots = ctx.rundir.path / "plots"
+    plots.mkdir(parents=True, exist_ok=True)
+    nominal_dir = study / s.get("nominal", "nominal")
+    nominal = json.loads((nominal_dir / "summary.json").read_text())
+    nominal_error = nominal.get("nominal_error")
+    camps = dict(s.get("campaigns", {"from_manual": "wear_from_manual",
+                                     "from_model": "wear_from_model"}))
+    results, degraded = {}, None
+    if "from_manual" in camps:
+        results["from_manual"] = campaign_results(study / camps["from_manual"], nominal_error)
+        t0 = json.loads((study / camps["from_manual"] / "summary.json").read_text())["trials"][0]
+        degraded = np.asarray(t0["joint_rms"])
+    for key, stage in camps.items():
+        if key != "from_manual":
+            results[key] = campaign_results(study / stage, nominal_error, degraded)
+    for key, stage in camps.items():
+        p = study / stage / "summary.json"
+        summ = json.loads(p.read_text())
+        r = results[key]
+        summ.update({"trials_to_converge": r["trials_to_converge"], "final_error": r["final_error"],
+                     "per_joint_error_reduction": r.get("per_joint_error_reduction"),
+                     "humanoid": {k: v for k, v in r.items() if k != "metrics"},
+                     "joints": nominal.get("joints")})
+        write_json(p, summ)
+    figs = [figure_learning_curves(results, nominal_error, plots / "fig4_learning_curves.png")]
+    joints = list(s.get("fig7_joints", ["l_elbow_bend", "l_shoulder", "head_nod"]))
+    t, ref, names = read_theta(nominal_dir, 0)
+    motions = {"choreographed": np.asarray(ctx.outputs[s.get("nominal", "nominal")]["pos"])}
+    if "from_manual" in camps:
+        d = study / camps["from_manual"]
+        motions["degraded"] = read_theta(d, 0)[1]
+        motions["learnt from degraded"] = read_theta(d, results["from_manual"]["best_trial"])[1]
+    if "from_model" in camps:
+        d = study / camps["from_model"]
+        motions["learnt from model inversion"] = read_theta(d, results["from_model"]["best_trial"])[1]
+    figs.append(figure_joints(t, motions, names, joints, plots / "fig7_joints.png"))
+    window = s.get("fig7_window", [10.0, 16.0])
+    figs.append(figure_joints(t, motions, names, joints, plots / "fig7_joints_zoom.png",
+                              window=tuple(float(v) for v in window)))
+    ident = None
+    if s.get("identification"):
+        ident_dir = study / s["identification"]
+        ident = json.loads((ident_dir / "summary.json").read_text())
+        figs.append(figure_identification(ident_dir, joints, plots / "identification_fit.png"))
+    floor = None
+    if s.get("noise_floor") and (study / s["noise_floor"] / "summary.json").is_file():
+        floor = json.loads((study / s["noise_floor"] / "summary.json").read_text())
+    sweep = None
+    if s.get("gamma_sweep") and (study / s["gamma_sweep"] / "summary.json").is_file():
+        sweep = json.loads((study / s["gamma_sweep"] / "summary.json").read_text())
+        figs.append(figure_gamma_sweep(sweep["gammas"], [sweep["curves"][str(g)] for g in
+                                                          sweep["gammas"]],
+                                       sweep["joints"][0], plots / "gamma_sweep.png"))
+    for key, stage in camps.items():
+        summ = json.loads((study / stage / "summary.json").read_text())
+        pd = study / stage / "plots"
+        pd.mkdir(exist_ok=True)
+        figs += figure_joint_rms(study / stage, summ, pd)
+    walls = {k: v for k, v in stage_times(study).items() if k != ctx.rundir.path.name}
+    text = report_markdown(results, nominal, ident, sweep, walls, figs, study, floor)
+    (ctx.rundir.path / "report.md").write_text(text)
+    shutil.copyfile(ctx.rundir.path / "report.md", study / "report.md")
+    headline = {k: {kk: v for kk, v in r.items() if kk not in ("metrics",
+                                                                 "per_joint_error_reduction",
+                                                                 "best_joint_rms")}
+                for k, r in results.items()}
+    stage_summary(ctx, 0.0, headline=headline, nominal_error=nominal_error,
+                  stage_wall_time_s=walls,
+                  figures=[str(Path(f).relative_to(study)) for f in figs])
+    return {"headline": headline}

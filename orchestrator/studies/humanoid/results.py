@@ -1,0 +1,88 @@
+"""A study directory's results read back: one campaign's headline numbers, a
+trial's recorded positions, the FMU hashes and the stages' wall times."""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+
+def campaign_results(run_dir: Path, nominal_error: float | None,
+                     degraded_rms: np.ndarray | None = None) -> dict:
+    """The humanoid's headline numbers of one campaign run directory.
+
+    Parameters
+    ----------
+    run_dir : pathlib.Path
+        A campaign run directory (summary.json with ``joint_rms`` per trial).
+    nominal_error : float or None
+        Eq. (3) of the nominal robot on the manual command, rad.
+    degraded_rms : numpy.ndarray or None
+        Per-joint RMS of the degraded motion (first trial of the campaign
+        from the manual command), rad; default this campaign's first trial.
+
+    Returns
+    -------
+    dict
+        ``metrics`` (eq. (3) per trial, rad), ``trials_to_converge`` (trials
+        run until the stop rule ended learning, the paper's count),
+        ``best_trial``, ``final_error`` (best eq. (3), rad),
+        ``trials_to_nominal`` (first trial count at or below the nominal
+        robot's error, None if never), ``per_joint_error_reduction``
+        (degraded RMS / best-trial RMS per joint), its median and the number
+        of joints improved at least twofold.
+    """
+    summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    trials = summary["trials"]
+    metrics = [t.get("error") for t in trials]
+    best = summary.get("best_trial")
+    rms = [np.asarray(t["joint_rms"]) if t.get("joint_rms") is not None else None for t in trials]
+    first = rms[0] if rms and rms[0] is not None else None
+    base = first if degraded_rms is None else np.asarray(degraded_rms)
+    out = {"metrics": metrics, "best_trial": best, "stopped_because": summary.get("stopped_because"),
+           "trials_to_converge": len(trials), "final_error": summary.get("best_error"),
+           "first_error": metrics[0] if metrics else None,
+           "wall_time_s": summary.get("wall_time_s")}
+    if nominal_error is not None:
+        hit = [i for i, m in enumerate(metrics) if m is not None and m <= nominal_error]
+        out["trials_to_nominal"] = hit[0] + 1 if hit else None
+    if best is not None and rms[best] is not None and base is not None:
+        red = base / np.maximum(rms[best], 1e-15)
+        out.update(per_joint_error_reduction=red.tolist(),
+                   median_error_reduction=float(np.median(red)),
+                   n_joints_halved=int(np.sum(red >= 2.0)),
+                   best_joint_rms=rms[best].tolist(), first_joint_rms=first.tolist(),
+                   degraded_joint_rms=base.tolist())
+    return out
+
+
+def read_theta(run_dir: Path, index: int, signal: str = "joint.theta"):
+    """Time (s), ``signal`` (n, n_members) and its members, from a trial file."""
+    import h5py
+    with h5py.File(Path(run_dir) / "trials" / f"trial_{index:03d}.h5", "r") as f:
+        d = f[f"signals/{signal}"]
+        y = d[()]
+        members = d.attrs.get("members", "[]")
+        members = json.loads(members.decode() if isinstance(members, bytes) else str(members))
+        t = f[f"time/{d.attrs['recorder']}"][()]
+    return t, (y[:, None] if y.ndim == 1 else y), members
+
+
+def fmu_hashes(study: Path) -> dict:
+    """Stage -> the first 12 hex digits of each FMU's sha256 (from the manifests)."""
+    out = {}
+    for d in sorted(p for p in study.iterdir() if (p / "manifest.json").is_file()):
+        fmus = json.loads((d / "manifest.json").read_text()).get("fmus", {})
+        out[d.name] = " ".join(f"{u}={v['sha256'][:12]}" for u, v in sorted(fmus.items()))
+    return out
+
+
+def stage_times(study: Path) -> dict:
+    """Stage -> its wall time, s (from the summaries)."""
+    out = {}
+    for d in sorted(p for p in study.iterdir() if (p / "summary.json").is_file()):
+        w = json.loads((d / "summary.json").read_text()).get("wall_time_s")
+        if w is not None:
+            out[d.name] = float(w)
+    return out
