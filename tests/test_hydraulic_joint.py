@@ -393,6 +393,62 @@ def test_reset_and_fmu_state_repeat_bit_for_bit(make, version):
     assert not np.array_equal(c["force"][200:], a["force"])
 
 
+@pytest.mark.parametrize("version", VERSIONS)
+def test_tunable_seed_restarts_the_noise_as_a_fresh_instance_would(make, version):
+    """``seed`` is tunable: set after a restore of the post-initialization
+    snapshot (what the orchestrator does between trials), it gives exactly the
+    outputs of an instance initialized with that seed, sample at t = 0
+    included; the true motion does not change; set mid-run, the noise from
+    there on is the new stream from its start."""
+    plant = {**PRESETS["elbow"].plant, "theta_quant": 0.0, "seed": 1.0}
+    u = 0.05 * np.sin(np.arange(2000) * 0.01)        # open loop: noise cannot move the joint
+    joint = make("HydraulicJoint", version, plant)
+    snap = joint.get_state()
+    r1 = open_loop(joint, u)
+    joint.set_state(snap)
+    joint.set({"seed": 5.0})
+    pending = joint.get_state()                      # a snapshot with the change not yet stepped
+    r5 = open_loop(joint, u)
+    joint.set_state(pending)
+    r5_again = open_loop(joint, u)
+    fresh = open_loop(make("HydraulicJoint", version, {**plant, "seed": 5.0}), u)
+    joint.set_state(snap)
+    joint.set({"seed": 1.0})                         # the same value: no restart
+    same = open_loop(joint, u)
+    for name in JOINT_OUT:
+        assert np.array_equal(r5[name], fresh[name]), name
+        assert np.array_equal(r5_again[name], fresh[name]), name
+        assert np.array_equal(same[name], r1[name]), name
+    for name in ("theta_true", "omega", "p_a", "p_b", "spool", "force_true"):
+        assert np.array_equal(r5[name], r1[name]), name
+    n1, n5 = r1["theta"] - r1["theta_true"], r5["theta"] - r5["theta_true"]
+    sd = plant["theta_noise"]
+    assert n1[0] != n5[0]                            # the first sample is the new seed's too
+    assert abs(np.std(n5) / sd - 1.0) < 0.1 and abs(np.std(n1) / sd - 1.0) < 0.1
+    assert abs(np.corrcoef(n1, n5)[0, 1]) < 0.1      # independent, not shifted copies
+
+    # mid-run: from the step where it is set, the noise is the seed-5 stream from its start
+    joint.set_state(snap)
+    head = open_loop(joint, u[:700])
+    joint.set({"seed": 5.0})
+    tail = open_loop(joint, u[700:])
+    assert np.array_equal(head["theta"], r1["theta"][:700])
+    np.testing.assert_allclose(tail["theta"] - tail["theta_true"], n5[:1300], rtol=0, atol=1e-15)
+    f5 = fresh["force"] - fresh["force_true"]
+    np.testing.assert_allclose(tail["force"] - tail["force_true"], f5[:1300], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("seed", [1.5, -1.0, 2.0**60], ids=["fraction", "negative", "too-large"])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_invalid_seed_set_in_step_mode_fails_the_next_step_naming_it(make, version, seed):
+    joint = make("HydraulicJoint", version, PRESETS["elbow"].plant)
+    joint.step()
+    joint.set({"seed": seed})                        # the glue accepts any finite tunable value
+    with pytest.raises(FMICallException):
+        joint.step()
+    assert any(re.search(r"\bseed\b", line) and "integer" in line for line in joint.log), joint.log
+
+
 @pytest.mark.parametrize("preset,theta_c", [("torso_bend", 0.4), ("elbow", 0.3)])
 @pytest.mark.parametrize("version", VERSIONS)
 def test_static_force_balance_against_gravity(make, version, preset, theta_c):

@@ -45,6 +45,15 @@
  * holds gravity at theta0. Sensor noise is drawn once per communication
  * step from a xoshiro256** generator whose state lives in the data struct, so
  * reset and FMU state get/set repeat bit for bit.
+ *
+ * seed is tunable: a master may set it in step mode (after a reset to the
+ * post-initialization snapshot, between trials) to make the next trial's
+ * noise differ from the last one's, as a real sensor's does. A changed seed
+ * restarts the noise stream exactly as initialize would with that seed: the
+ * sample at the current communication point is the new stream's first
+ * (outputs previews it without touching the state; the next step draws it,
+ * then advances). The generator state is thus a function of the seed and the
+ * steps since the change only.
  */
 #include <math.h>
 #include <stdint.h>
@@ -73,6 +82,8 @@ typedef struct {
     double h_next;
     /* sensor noise samples of the current communication step */
     double n_theta, n_force;
+    /* the seed rng was last seeded from (seed differs after a tunable change) */
+    double seed_applied;
     uint64_t rng[4];
 } HydraulicJoint;
 
@@ -115,7 +126,10 @@ static const ilc_variable variables[] = {
     PAR(theta_noise, "rad", 2e-4, "std of the position sensor noise"),
     PAR(theta_quant, "rad", 5e-4, "position sensor quantization step (0 none)"),
     PAR(force_noise, "N", 2.0, "std of the force transducer noise"),
-    PAR(seed, "1", 1.0, "seed of the sensor noise generator (integer value)"),
+    /* tunable: the master reseeds between trials (non-repeatable noise) */
+    {"seed", ILC_PARAMETER, ILC_TUNABLE, "1", 1.0,
+     "seed of the sensor noise generator (integer value; tunable: a change restarts the noise stream)",
+     OFF(seed), NULL},
     PAR(h_int, "s", 1e-5, "internal integrator substep (largest; Rodas3 may cut it, RK4 uses it as is)"),
     {"valve_cmd", ILC_INPUT, ILC_CONTINUOUS, "1", 0.0,
      "valve command, normalized, saturated to -1..1", OFF(valve_cmd), NULL},
@@ -476,13 +490,34 @@ static void draw_noise(HydraulicJoint *m) {
     m->n_force = m->force_noise * rng_gauss(m->rng);
 }
 
+/* an integer in [0, 2^53]: exactly representable, so the cast to uint64 is exact */
+static int seed_valid(double s) { return s >= 0.0 && s == floor(s) && s <= 9007199254740992.0; }
+
+/* Restart the noise stream from the current seed, as initialize does. */
+static void reseed(HydraulicJoint *m) {
+    rng_seed(m->rng, (uint64_t)m->seed);
+    draw_noise(m);
+    m->seed_applied = m->seed;
+}
+
 static void outputs(void *data) {
     HydraulicJoint *m = (HydraulicJoint *)data;
-    double th = m->x[TH] + m->n_theta;
+    double n_theta = m->n_theta, n_force = m->n_force;
+    if (m->seed != m->seed_applied && seed_valid(m->seed)) {
+        /* seed set since the last step: show the first sample of the new
+         * stream (the one the next step draws) on a copy of the generator;
+         * outputs must not change the state. An invalid seed keeps the old
+         * sample until step refuses it. */
+        uint64_t s[4];
+        rng_seed(s, (uint64_t)m->seed);
+        n_theta = m->theta_noise * rng_gauss(s);
+        n_force = m->force_noise * rng_gauss(s);
+    }
+    double th = m->x[TH] + n_theta;
     if (m->theta_quant > 0.0) th = m->theta_quant * floor(th / m->theta_quant + 0.5);
     m->theta_meas = th;
     m->force_true = m->A_a * m->x[PA] - m->A_b * m->x[PB];
-    m->force_meas = m->force_true + m->n_force;
+    m->force_meas = m->force_true + n_force;
     m->theta_true = m->x[TH];
     m->omega_out = m->x[OM];
     m->p_a_out = m->x[PA];
@@ -553,7 +588,7 @@ static int initialize(void *data, const ilc_logger *log) {
     if (!isfinite(m->omega0) || !isfinite(m->tau_g) || !isfinite(m->theta_down))
         FAIL("HydraulicJoint: parameters omega0 = %g and tau_g = %g (and theta_down) must be finite",
                     m->omega0, m->tau_g);
-    if (m->seed != floor(m->seed) || m->seed > 9007199254740992.0)
+    if (!seed_valid(m->seed))
         FAIL("HydraulicJoint: parameter seed = %g must be an integer in [0, 2^53]", m->seed);
 
     if (m->integrator != 0.0 && m->integrator != 1.0)
@@ -613,8 +648,7 @@ static int initialize(void *data, const ilc_logger *log) {
     m->x[SP] = 0.0;
     m->x[SV] = 0.0;
     m->h_next = m->h_int;
-    rng_seed(m->rng, (uint64_t)m->seed);
-    draw_noise(m);
+    reseed(m);
     outputs(m);
     return 0;
 }
@@ -628,6 +662,16 @@ static int step(void *data, double t, double dt, const ilc_logger *log) {
     if (!(dt > 0.0) || !isfinite(dt)) {
         log->log(log->env, 2, "HydraulicJoint: step size %g s at t = %g s must be finite and > 0", dt, t);
         return 1;
+    }
+    if (m->seed != m->seed_applied) {
+        /* the tunable seed was set since the last step: the sample at t is the
+         * new stream's first (outputs showed it), the step draws the next */
+        if (!seed_valid(m->seed)) {
+            log->log(log->env, 2, "HydraulicJoint: parameter seed = %g set at t = %g s must be an "
+                     "integer in [0, 2^53]", m->seed, t);
+            return 1;
+        }
+        reseed(m);
     }
     const double u = clamp(m->valve_cmd, -1.0, 1.0);
     /* the 1e-12 keeps dt/h_int = 100.0000000001 (rounding) at 100 substeps */
