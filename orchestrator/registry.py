@@ -75,8 +75,18 @@ class BlockOutput:
         A stop reason the block decides by itself ("converged", "failed", ...).
     info : dict
         Extra per-trial values written into summary.json's trial entry.
-    signals : dict of str to ndarray
-        Derived signals (an estimate) to store with the trial.
+    signals : dict of str to ndarray or orchestrator.trial.DerivedSignal
+        Signals derived from the trial (an estimate, the ILC update), SI, to
+        store with it (:meth:`orchestrator.trial.TrialResult.add_signal`). A
+        plain (n,) or (n, n_members) array takes the time base of the
+        recorder with n rows and unit ``"1"``; a ``DerivedSignal(data, unit,
+        time=None, recorder=None, members=None)`` gives its SI unit, either
+        its own sample times ``time`` (s) or the ``recorder`` whose times it
+        shares, and the member names of a 2-D ``data``. In the trial file:
+        ``/signals/<name>`` with attributes ``unit``, ``recorder``,
+        ``members`` (JSON) and ``derived = True``; own times as
+        ``/time/derived:<name>`` (the ``recorder`` attribute then reads
+        ``derived:<name>``). The name must not be a recorded signal's.
     """
 
     tables: dict[str, np.ndarray] = field(default_factory=dict)
