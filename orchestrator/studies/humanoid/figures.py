@@ -4,7 +4,6 @@ motions), the identification fits, the gamma sweep, and the registered
 labelled."""
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -12,7 +11,7 @@ import numpy as np
 
 from orchestrator.registry import register_figure
 from orchestrator.studies.common import pyplot, save_figure
-from orchestrator.studies.humanoid.results import read_theta
+from orchestrator.studies.humanoid.results import read_summary, read_theta
 
 
 def figure_learning_curves(results: dict, nominal_error: float | None, path: Path) -> Path:
@@ -74,7 +73,7 @@ def figure_identification(ident_dir: Path, joints: list[str], path: Path) -> Pat
     plt = pyplot()
     from controllers.identification import simulate_sopdt
     rec = np.load(Path(ident_dir) / "identification_records.npz")
-    summ = json.loads((Path(ident_dir) / "summary.json").read_text())
+    summ = read_summary(ident_dir)
     by_name = {j["name"]: j for j in summ["joints"]}
     names = [str(n) for n in rec["names"]]
     fs = float(rec["fs"])

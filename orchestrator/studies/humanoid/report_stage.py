@@ -1,7 +1,6 @@
 """The ``humanoid_report`` stage: campaign summary keys, figures and report.md."""
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -14,7 +13,8 @@ from orchestrator.studies.humanoid.figures import (figure_gamma_sweep, figure_id
                                                   figure_joint_rms, figure_joints,
                                                   figure_learning_curves)
 from orchestrator.studies.humanoid.report import report_markdown
-from orchestrator.studies.humanoid.results import campaign_results, read_theta, stage_times
+from orchestrator.studies.humanoid.results import (campaign_results, read_summary, read_theta,
+                                                   stage_times)
 
 
 _REPORT_KEYS = ('nominal', 'identification', 'campaigns', 'gamma_sweep', 'noise_floor', 'fig7_joints',
@@ -38,27 +38,26 @@ def report_stage(ctx) -> dict:
     plots = ctx.rundir.path / "plots"
     plots.mkdir(parents=True, exist_ok=True)
     nominal_dir = study / s.get("nominal", "nominal")
-    nominal = json.loads((nominal_dir / "summary.json").read_text())
+    nominal = read_summary(nominal_dir)
     nominal_error = nominal.get("nominal_error")
     camps = dict(s.get("campaigns", {"from_manual": "wear_from_manual",
                                      "from_model": "wear_from_model"}))
     results, degraded = {}, None
     if "from_manual" in camps:
         results["from_manual"] = campaign_results(study / camps["from_manual"], nominal_error)
-        t0 = json.loads((study / camps["from_manual"] / "summary.json").read_text())["trials"][0]
+        t0 = read_summary(study / camps["from_manual"])["trials"][0]
         degraded = np.asarray(t0["joint_rms"])
     for key, stage in camps.items():
         if key != "from_manual":
             results[key] = campaign_results(study / stage, nominal_error, degraded)
     for key, stage in camps.items():
-        p = study / stage / "summary.json"
-        summ = json.loads(p.read_text())
+        summ = read_summary(study / stage)
         r = results[key]
         summ.update({"trials_to_converge": r["trials_to_converge"], "final_error": r["final_error"],
                      "per_joint_error_reduction": r.get("per_joint_error_reduction"),
                      "humanoid": {k: v for k, v in r.items() if k != "metrics"},
                      "joints": nominal.get("joints")})
-        write_json(p, summ)
+        write_json(study / stage / "summary.json", summ)
     figs = [figure_learning_curves(results, nominal_error, plots / "fig4_learning_curves.png")]
     joints = list(s.get("fig7_joints", ["l_elbow_bend", "l_shoulder", "head_nod"]))
     t, ref, names = read_theta(nominal_dir, 0)
@@ -77,19 +76,19 @@ def report_stage(ctx) -> dict:
     ident = None
     if s.get("identification"):
         ident_dir = study / s["identification"]
-        ident = json.loads((ident_dir / "summary.json").read_text())
+        ident = read_summary(ident_dir)
         figs.append(figure_identification(ident_dir, joints, plots / "identification_fit.png"))
     floor = None
     if s.get("noise_floor") and (study / s["noise_floor"] / "summary.json").is_file():
-        floor = json.loads((study / s["noise_floor"] / "summary.json").read_text())
+        floor = read_summary(study / s["noise_floor"])
     sweep = None
     if s.get("gamma_sweep") and (study / s["gamma_sweep"] / "summary.json").is_file():
-        sweep = json.loads((study / s["gamma_sweep"] / "summary.json").read_text())
+        sweep = read_summary(study / s["gamma_sweep"])
         figs.append(figure_gamma_sweep(sweep["gammas"], [sweep["curves"][str(g)] for g in
                                                           sweep["gammas"]],
                                        sweep["joints"][0], plots / "gamma_sweep.png"))
     for key, stage in camps.items():
-        summ = json.loads((study / stage / "summary.json").read_text())
+        summ = read_summary(study / stage)
         pd = study / stage / "plots"
         pd.mkdir(exist_ok=True)
         figs += figure_joint_rms(study / stage, summ, pd)

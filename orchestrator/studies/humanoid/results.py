@@ -8,6 +8,15 @@ from pathlib import Path
 import numpy as np
 
 
+def read_summary(run_dir) -> dict:
+    """summary.json of a stage's run directory; a clear error if the stage left none."""
+    p = Path(run_dir) / "summary.json"
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: no summary.json (did stage '{Path(run_dir).name}' run "
+                                "in this study directory?)")
+    return json.loads(p.read_text())
+
+
 def campaign_results(run_dir: Path, nominal_error: float | None,
                      degraded_rms: np.ndarray | None = None) -> dict:
     """The humanoid's headline numbers of one campaign run directory.
@@ -33,7 +42,7 @@ def campaign_results(run_dir: Path, nominal_error: float | None,
         (degraded RMS / best-trial RMS per joint), its median and the number
         of joints improved at least twofold.
     """
-    summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    summary = read_summary(run_dir)
     trials = summary["trials"]
     metrics = [t.get("error") for t in trials]
     best = summary.get("best_trial")
@@ -82,7 +91,7 @@ def stage_times(study: Path) -> dict:
     """Stage -> its wall time, s (from the summaries)."""
     out = {}
     for d in sorted(p for p in study.iterdir() if (p / "summary.json").is_file()):
-        w = json.loads((d / "summary.json").read_text()).get("wall_time_s")
+        w = read_summary(d).get("wall_time_s")
         if w is not None:
             out[d.name] = float(w)
     return out
