@@ -437,13 +437,6 @@ def test_binding_from_slave_rejects_non_slaves():
 
 # -- real FMUs (the built-in HydraulicJoint and ValveController) -------------------------
 
-_FMI2_LOGS: dict[str, list[str]] = {}
-
-
-def _fmi2_router(env, instance, status, category, message):
-    _FMI2_LOGS.setdefault(instance.decode(), []).append(message.decode())
-
-
 class RealFmu:
     """One built-in FMU instance through fmpy, its log captured (as the
     orchestrator does), reset by restoring the state taken after init."""
@@ -459,21 +452,14 @@ class RealFmu:
                   modelIdentifier=md.coSimulation.modelIdentifier)
         lines = self.log_lines
         if self.version == 2:
-            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
-                                   fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   calloc, free)
-            from fmpy.logging import addLoggerProxy
+            from fmpy.fmi2 import FMU2Slave
 
-            # fmpy's addLoggerProxy keeps ONE Python logger for all FMI 2
-            # instances (the last registered): route by instance name instead
-            _FMI2_LOGS[name] = lines
-            logger = _fmi2_router
-            cb = fmi2CallbackFunctions()
-            cb.logger = fmi2CallbackLoggerTYPE(logger)
-            cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-            cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(ctypes.byref(cb))
-            self._keep = (cb, logger)
+            from orchestrator.units import fmi2_callbacks
+
+            # the project's one FMI 2 logger path (fmpy keeps a single logger
+            # for all FMI 2 instances; units.py routes by componentEnvironment)
+            cb, self._route = fmi2_callbacks(lines, name=name)
+            self._keep = (cb,)
             self.slave = s = FMU2Slave(**kw)
             s.instantiate(callbacks=cb, loggingOn=True)
             s.setupExperiment(startTime=0.0)
@@ -498,6 +484,9 @@ class RealFmu:
     def close(self):
         self.slave.terminate()
         self.slave.freeInstance()
+        if self.version == 2:
+            from orchestrator.units import drop_fmi2_route
+            drop_fmi2_route(self._route)
 
 
 @pytest.fixture
