@@ -47,6 +47,10 @@ class ScenarioError(ValueError):
 _number = Scalar("number")
 _name = Scalar("str")
 
+#: values of the ``noise`` key (scenario and unit); see :func:`noise_plan`
+NOISE_MODES = ("repeatable", "per_trial")
+_NOISE = Scalar("str", enum=list(NOISE_MODES))
+
 PARAM_SPEC = OneOf(
     _number,
     Obj({"column": Field(_name, True, "column of the for_each set's table"),
@@ -74,6 +78,10 @@ UNIT_SPEC = Obj({
     "startup_timeout_s": Field(Scalar("number", exclusive_minimum=0),
                                doc="isolate: true: limit for starting the worker and setting "
                                    "the FMU up, s (30 s by default)"),
+    "noise": Field(_NOISE, doc="per_trial: new sensor noise every trial (an FMU's tunable "
+                              "'seed' set from (seed, instance, trial) after each reset; a "
+                              "python unit's set_trial(i)); repeatable: the same every trial "
+                              "(python units: set_trial(0)); default: the scenario's noise"),
 }, doc="one unit (or one per set member)", one_of=["builtin", "fmu", "python"])
 
 SET_SPEC = Obj({
@@ -137,6 +145,10 @@ SCENARIO_SPEC = Obj({
     "name": Field(_name, True, "scenario name (summary.json 'scenario')"),
     "description": Field(_name),
     "seed": Field(Scalar("int", minimum=0), doc="root of every random source", default=0),
+    "noise": Field(_NOISE, doc="default of the units' noise: per_trial applies to every unit "
+                              "that has a noise seed (an FMU 'seed' parameter, a python unit's "
+                              "set_trial); absent: FMUs repeat their noise, python units get "
+                              "set_trial(i)"),
     "duration_s": Field(Rate("s"), True, "trial length, s"),
     "modules": Field(ListOf(_name), doc="Python modules registering blocks/stages/figures"),
     "sets": Field(MapOf(SET_SPEC, "set")),
@@ -224,6 +236,10 @@ class UnitSpec:
     isolate: bool = False
     timeout_s: float | None = None
     startup_timeout_s: float | None = None
+    #: "repeatable", "per_trial" or None (the scenario's); its line and key path
+    noise: str | None = None
+    noise_loc: Loc | None = None
+    noise_key: str = ""
 
     @property
     def source_text(self) -> str:
@@ -353,6 +369,10 @@ class Scenario:
     duration_line: int = 1
     #: non-fatal findings (vendor FMU warnings), printed by cosim check
     warnings: list[str] = field(default_factory=list)
+    #: top-level ``noise`` ("repeatable", "per_trial" or None: not given), its line and key
+    noise: str | None = None
+    noise_line: int = 1
+    noise_key: str = "noise"
 
     def members(self, set_name: str | None) -> list[str] | None:
         return None if set_name is None else self.sets[set_name].members
@@ -465,10 +485,102 @@ def load_scenario(path, wiring: bool = True, overrides: str | None = None) -> Sc
             for s in targets:
                 if s is not None and id(s) not in done:
                     done.add(id(s))
-                    check_wiring(s, probs)
+                    if check_wiring(s, probs) is not None:
+                        noise_plan(s, s.wiring, probs)
     if probs:
         raise ScenarioError(_dedupe(probs.lines()))
     return scen
+
+
+def noise_plan(scen: Scenario, wiring, probs: Problems) -> dict[str, str]:
+    """Which unit instances repeat their noise and which draw it anew per trial.
+
+    A unit's ``noise`` key, else the scenario's, applies to it:
+
+    * ``per_trial`` on an FMU needs a *tunable* parameter ``seed``; after each
+      trial's reset the orchestrator sets it to
+      :func:`orchestrator.system.trial_seed` (scenario seed, instance name,
+      trial index). The seed must then not be given under ``parameters``.
+      On a python unit it needs ``set_trial(index)`` (called with the trial
+      index). Not available for ``isolate: true`` and ``kind: model_exchange``
+      units (no parameter can be set between trials there).
+    * ``repeatable``: the same noise every trial (FMUs restore their
+      post-initialization snapshot anyway; python units get ``set_trial(0)``).
+
+    The scenario-wide key applies only to units that have a noise seed (the
+    valve controller has none); a unit's own key is a demand, and a unit that
+    cannot meet it is a problem. Without any key a python unit still gets
+    ``set_trial(i)`` (its own non-repeatable effects, as before).
+
+    Parameters
+    ----------
+    scen : Scenario
+        The (stage's) scenario.
+    wiring : orchestrator.wiring.Wiring
+        Its checked wiring (instances and interfaces).
+    probs : Problems
+        Receives ``file:line: key: message`` problems.
+
+    Returns
+    -------
+    dict of str to str
+        Instance name -> ``"per_trial"`` or ``"repeatable"``, for the instances
+        a key applies to.
+    """
+    plan: dict[str, str] = {}
+    for name, spec in scen.units.items():
+        mode = spec.noise or scen.noise
+        if mode is None:
+            continue
+        explicit = spec.noise is not None
+        line = spec.noise_loc.line if explicit else scen.noise_line
+        key = spec.noise_key if explicit else scen.noise_key
+        iface = wiring.interfaces[name]
+        seed = iface.parameters.get("seed")
+        what = f"unit '{name}' ({spec.source_text})"
+        ok = True
+        if mode == "per_trial":
+            if spec.isolate or spec.kind == "model_exchange":
+                if explicit or seed is not None:
+                    probs.add(line, key, f"per_trial: {what} runs with "
+                              f"{'isolate: true' if spec.isolate else 'kind: model_exchange'}, "
+                              "where no parameter can be set between trials (valid for it: "
+                              "repeatable)")
+                ok = False
+            elif spec.python is not None:
+                if not callable(getattr(iface.factory, "set_trial", None)):
+                    if explicit:
+                        probs.add(line, key, f"per_trial: {what} has no set_trial(index) "
+                                  "method to draw its noise from (valid for it: repeatable)")
+                    ok = False
+            elif seed is None:
+                if explicit:
+                    probs.add(line, key, f"per_trial needs a tunable parameter 'seed'; {what} "
+                              f"has none (parameters: {valid_list(iface.parameters)}; valid "
+                              "for it: repeatable)")
+                ok = False
+            elif seed.variability != "tunable":
+                probs.add(line, key, f"per_trial needs the parameter 'seed' of {what} to be "
+                          f"tunable (settable after initialization); it is "
+                          f"'{seed.variability or 'fixed'}' (valid for it: repeatable)")
+                ok = False
+            elif "seed" in spec.parameters:
+                pv = spec.parameters["seed"]
+                probs.add(pv.loc.line if pv.loc else line,
+                          spec.noise_key.rsplit(".", 1)[0] + ".parameters.seed",
+                          f"'seed' is derived per trial (noise: per_trial at line {line}); "
+                          "remove it here or make the noise repeatable")
+                ok = False
+        if not ok:
+            continue
+        for inst in wiring.instances.values():
+            if inst.unit == name:
+                plan[inst.name] = mode
+    if scen.noise == "per_trial" and not any(m == "per_trial" for m in plan.values()) \
+            and not any(u.noise == "per_trial" for u in scen.units.values()):
+        probs.add(scen.noise_line, scen.noise_key, "per_trial, but no unit has a noise seed to "
+                  "vary (an FMU's tunable parameter 'seed', a python unit's set_trial)")
+    return plan
 
 
 def _dedupe(lines):
@@ -593,7 +705,9 @@ def _build(root, path: Path, sha: str, probs: Problems, prefix: str = "") -> Sce
         campaign=camp, modules=_get_plain(root, "modules", []) or [],
         description=_get_plain(root, "description", "") or "",
         report=_get_plain(root, "report", {}) or {},
-        duration_line=line_of(get(root, "duration_s")))
+        duration_line=line_of(get(root, "duration_s")),
+        noise=_get_plain(root, "noise"), noise_key=f"{prefix}noise",
+        noise_line=line_of(get(root, "noise")) if get(root, "noise") is not None else 1)
     return scen
 
 
@@ -712,7 +826,10 @@ def _load_unit(name, node, base: Path, sets, probs: Problems, kp: str) -> UnitSp
                  kind=_get_plain(node, "kind", "co_simulation"),
                  isolate=bool(_get_plain(node, "isolate", False)),
                  timeout_s=_get_plain(node, "timeout_s"),
-                 startup_timeout_s=_get_plain(node, "startup_timeout_s"))
+                 startup_timeout_s=_get_plain(node, "startup_timeout_s"),
+                 noise=_get_plain(node, "noise"), noise_key=f"{kp}.noise")
+    if get(node, "noise") is not None:
+        u.noise_loc = _loc(probs, get(node, "noise"))
     if get(node, "port_map") is not None:
         pm_node = get(node, "port_map")
         u.port_map_loc = _loc(probs, pm_node)

@@ -8,6 +8,14 @@ Seeds: every unit instance gets ``derive_seed(scenario seed, instance name)``
 sets one. Python units may implement ``set_trial(index)``; it is called after
 every reset so non-repeatable effects (trial-to-trial friction) can be
 seeded from (seed, trial index) and stay reproducible.
+
+Per-trial noise (``noise: per_trial``, :func:`orchestrator.scenario.noise_plan`):
+an FMU restored to its post-initialization snapshot replays the same sensor
+noise every trial. For a per-trial unit, :meth:`System.reset` then sets the
+FMU's tunable ``seed`` to :func:`trial_seed` (scenario seed, instance name,
+trial index) and re-reads its outputs into their slots, so trial ``i`` equals
+trial 0 of a fresh System whose unit has that seed, and depends on the trial
+index only (a resumed campaign repeats the uninterrupted one).
 """
 from __future__ import annotations
 
@@ -19,7 +27,7 @@ import numpy as np
 
 from .engine import Engine
 from .protocol import PlayerOps, Program, RecorderOps, DelayOps, UnitOps
-from .scenario import Scenario, ScenarioError
+from .scenario import Scenario, ScenarioError, noise_plan
 from .schedule import n_samples
 from .spec import Problems
 from .units import FmuUnit, UnitInterface
@@ -36,6 +44,24 @@ def derive_seed(seed: int, name: str) -> int:
     """
     h = hashlib.sha256(f"{int(seed)}/{name}".encode()).digest()
     return int.from_bytes(h[:4], "little") & 0x7FFFFFFF
+
+
+def trial_seed(seed: int, name: str, trial: int) -> int:
+    """The noise seed of a per-trial unit instance in trial ``trial``.
+
+    Trial 0 keeps the seed the unit is built with, ``derive_seed(seed, name)``,
+    so switching per-trial noise on leaves the first trial as it was; trial
+    ``i > 0`` takes ``derive_seed(seed, f"{name}/trial{i}")``: a function of
+    the scenario seed, the instance and the trial index only.
+
+    >>> trial_seed(7, "joint", 0) == derive_seed(7, "joint")
+    True
+    >>> len({trial_seed(7, "joint", i) for i in range(100)})
+    100
+    """
+    if trial < 0:
+        raise ValueError(f"trial index must be >= 0, got {trial}")
+    return derive_seed(seed, name if trial == 0 else f"{name}/trial{int(trial)}")
 
 
 class _ScaledInputs:
@@ -145,6 +171,13 @@ class System:
             if probs:
                 raise ScenarioError(probs.lines())
         self.wiring: Wiring = w
+        probs = Problems(str(scenario.path))
+        #: instance -> "per_trial" / "repeatable", where a noise key applies
+        self.noise: dict[str, str] = noise_plan(scenario, w, probs)
+        if probs:
+            raise ScenarioError(probs.lines())
+        #: per-trial FMU instance -> its noise seed in the trial of the last reset
+        self.trial_seeds: dict[str, int] = {}
         self.base_rate: Fraction = w.base_rate
         self.n_ticks = w.n_ticks
         self.units: dict[str, object] = {}
@@ -199,6 +232,8 @@ class System:
 
         ops: list[UnitOps] = []
         self._python_slots = {}
+        #: per-trial FMU instance -> the slots of its outputs (interface order)
+        self._reseeded: dict[str, list[int]] = {}
         for name, inst in w.instances.items():
             spec = inst.spec
             per = w.periods[name]
@@ -243,6 +278,8 @@ class System:
                     out_dst=np.array([out_slot[(name, p)] for p in iface.outputs], np.int64),
                     log_lines=unit.log_lines)
                 ops.append(op)
+                if self.noise.get(name) == "per_trial":
+                    self._reseeded[name] = [out_slot[(name, p)] for p in iface.outputs]
                 # the initial outputs are the FMU's own after initialization
                 init = self._get_outputs(unit)
                 for p, v in zip(iface.outputs, init):
@@ -381,10 +418,18 @@ class System:
         trial, so that trial ``i`` is bit-identical to trial 0 of a fresh
         System (``tests/test_trial.py``).
 
+        Per-trial noise: then every per-trial FMU gets its tunable ``seed``
+        set to :func:`trial_seed` ``(scenario seed, instance, trial_index)``
+        (kept in :attr:`trial_seeds`) and its output slots re-read, so they
+        hold this trial's first noise sample. Python units get
+        ``set_trial(trial_index)``, or ``set_trial(0)`` under
+        ``noise: repeatable``.
+
         Parameters
         ----------
         trial_index : int
-            Passed to the Python units' ``set_trial``.
+            Trial number, >= 0: the Python units' ``set_trial`` argument and
+            the per-trial noise seeds' source.
         """
         rebind = False
         for name, unit in self.units.items():
@@ -394,7 +439,7 @@ class System:
                 unit.reset()
                 hook = getattr(unit, "set_trial", None)
                 if hook is not None:
-                    hook(trial_index)
+                    hook(0 if self.noise.get(name) == "repeatable" else trial_index)
         if rebind:
             for op in self.program.units:
                 u = self.units[op.name]
@@ -407,6 +452,14 @@ class System:
         for k, sname, c in self._source_first_row:
             table = self.tables[sname]
             self.signals[k] = table[0, c] if table.shape[0] else 0.0
+        self.trial_seeds = {}
+        for name, slots in self._reseeded.items():
+            unit = self.units[name]
+            seed = trial_seed(self.scenario.seed, name, trial_index)
+            unit.set_parameters({"seed": float(seed)})
+            self.trial_seeds[name] = seed
+            # a consumer that runs before this unit at tick 0 reads the new first sample
+            self.signals[slots] = self._get_outputs(unit)
 
     def finish(self) -> None:
         """End of a trial: units with a ``finish()`` (out-of-process units, whose

@@ -81,6 +81,9 @@ class TrialResult:
         The failure, if any.
     t_end : float
         Simulated time reached, s.
+    seeds : dict of str to int
+        Noise seed of every per-trial FMU instance in this trial
+        (``noise: per_trial``; :func:`orchestrator.system.trial_seed`).
     """
 
     index: int
@@ -96,6 +99,7 @@ class TrialResult:
     extra: dict = field(default_factory=dict)
     #: names of the signals blocks derived after the trial (:meth:`add_signal`)
     derived: list[str] = field(default_factory=list)
+    seeds: dict[str, int] = field(default_factory=dict)
 
     def time_of(self, signal: str) -> np.ndarray:
         """Sample times, s, of a signal."""
@@ -190,7 +194,8 @@ def run_trial(system, index: int = 0, tables: dict | None = None, progress=None)
     system : orchestrator.system.System
         Built system (its units are reset first).
     index : int
-        Trial number (passed to units' ``set_trial``).
+        Trial number (passed to units' ``set_trial``; the per-trial noise
+        seeds derive from it, see :meth:`orchestrator.system.System.reset`).
     tables : dict of str to ndarray, optional
         Source tables for this trial (rows at the source's rate); others keep
         their current table.
@@ -246,4 +251,5 @@ def collect(system, index: int, error: UnitError | None, ticks_done: int) -> Tri
         t_end = error.time
     return TrialResult(index, time, signals, rec_of, members, units,
                        {k: v.copy() for k, v in system.tables.items()},
-                       "failed" if error is not None else "ok", error, t_end)
+                       "failed" if error is not None else "ok", error, t_end,
+                       seeds=dict(getattr(system, "trial_seeds", {})))

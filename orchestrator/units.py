@@ -491,6 +491,42 @@ class FmuUnit:
             self._initialize()
             return True
 
+    def set_parameters(self, values: dict[str, float], t: float = 0.0) -> None:
+        """Set tunable parameters of the initialized FMU (between trials, after
+        :meth:`reset`); values SI, converted through the port map.
+
+        Parameters
+        ----------
+        values : dict of str to float
+            Tunable parameter (port-map name for a vendor FMU) -> SI value.
+        t : float
+            Simulation time, s, for the error message.
+
+        Raises
+        ------
+        ValueError
+            A name that is not a parameter, or a parameter that is not tunable.
+        UnitError
+            The FMU refused the value (its log is quoted).
+        """
+        vrs, vals = [], []
+        for p, v in values.items():
+            ps = self.interface.parameters.get(p)
+            if ps is None or ps.variability != "tunable":
+                tunable = [n for n, q in self.interface.parameters.items()
+                           if q.variability == "tunable"]
+                raise ValueError(f"unit {self.name}: {p!r} is not a tunable parameter (tunable: "
+                                 f"{', '.join(tunable) or 'none'})")
+            vrs.append(ps.vr)
+            vals.append((float(v) - ps.offset) / ps.scale)
+        if not vrs:
+            return
+        s = self.slave
+        if self.interface.fmi_version == 3:
+            self._call("fmi3SetFloat64", s.setFloat64, vrs, vals, t=t)
+        else:
+            self._call("fmi2SetReal", s.setReal, vrs, vals, t=t)
+
     def _drop_route(self):
         route, self._route = getattr(self, "_route", None), None
         if route is not None:

@@ -352,3 +352,37 @@ def test_thirty_seven_joints_from_one_line_with_per_member_parameters(tmp_path, 
     sag = np.abs(th[-1] - th[0])
     assert np.all(sag < 0.02)
     assert sag[:26].min() > 2.0 * sag[26:].max()
+
+
+@pytest.mark.parametrize("noise,expect", [("", 3), ("noise: per_trial", 3), ("noise: repeatable", 0)],
+                         ids=["default", "per_trial", "repeatable"])
+def test_python_units_set_trial_follows_the_noise_key(tmp_path, noise, expect):
+    s = load(tmp_path, f"""
+        name: trial_hook
+        duration_s: 0.1
+        units:
+          clock:
+            python: "{MOCK}:InterruptAt"
+            rate: 10
+            {noise}
+        record:
+          r: {{rate: 10, signals: [clock.y]}}
+        """)
+    with System(s) as sys_:
+        sys_.reset(3)
+        assert sys_.units["clock"].index == expect
+        assert sys_.trial_seeds == {}            # no FMU reseeded
+
+
+def test_fmu_set_parameters_accepts_tunable_ones_only(builtin_fmus):
+    from orchestrator.units import FmuUnit
+    u = FmuUnit.load(builtin_fmus[("HydraulicJoint", 3)], 1000, {"theta0": 1.0})
+    try:
+        with pytest.raises(ValueError, match="'theta0' is not a tunable parameter \\(tunable: seed\\)"):
+            u.set_parameters({"theta0": 0.5})
+        vr = [u.interface.outputs["force"].vr]           # noisy, not quantized
+        force = u.slave.getFloat64(vr)[0]
+        u.set_parameters({"seed": 99.0})                 # the new stream's first sample, at once
+        assert u.slave.getFloat64(vr)[0] != force
+    finally:
+        u.close()

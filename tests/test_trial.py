@@ -6,8 +6,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from orchestrator.registry import BlockOutput, register_block
 from orchestrator.scenario import load_scenario
-from orchestrator.system import System
+from orchestrator.system import System, trial_seed
 from orchestrator.trial import run_trial
 from orchestrator.units import FmuUnit
 
@@ -178,3 +179,162 @@ def test_two_thousand_reset_cycles_keep_memory_flat():
         growth = _rss_mb() - start
         assert sys_.units["joint"].resets == 2200
     assert growth < 20.0, f"RSS grew by {growth:.1f} MB over 2,000 reset cycles"
+
+
+# -- per-trial sensor noise (noise: per_trial) ------------------------------------------
+
+#: the demo elbow with quantization off (measured - true is then the noise
+#: itself) and the measured position recorded at 1 kHz
+NOISY = """
+    name: noisy_elbow
+    seed: 7
+    {noise}
+    duration_s: 2.5
+    units:
+      joint:
+        builtin: HydraulicJoint
+        rate: 1000
+        parameters: {{theta0: 1.0, theta_quant: 0.0{extra}}}
+        {unit_noise}
+      valve:
+        builtin: ValveController
+        rate: 1000
+        parameters: {{K_theta: 1.5, K_dtheta: 0.005, K_F: 2.0e-5}}
+    sources:
+      command: {{file: {demo}/command.csv, time_column: t, rate: 120, ports: {{theta_c: theta_c}}}}
+    connections:
+      - command.theta_c -> valve.theta_c
+      - joint.theta -> valve.theta
+      - joint.force -> valve.force
+      - valve.valve_cmd -> joint.valve_cmd
+    record:
+      fast: {{rate: 1000, signals: [joint.theta, joint.theta_true, joint.force, joint.force_true]}}
+    """
+THETA_NOISE = 2e-4       # rad, the HydraulicJoint default (elbow preset)
+
+
+def noisy(tmp_path, noise="", unit_noise="", extra="", name="s.yaml"):
+    demo = Path(DEMO).resolve().parent / "demo"
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(NOISY.format(noise=noise, unit_noise=unit_noise, extra=extra,
+                                              demo=demo)))
+    return load_scenario(p)
+
+
+@pytest.mark.parametrize("where", ["scenario", "unit"])
+def test_per_trial_noise_differs_between_trials_the_motion_stays_within_noise(tmp_path, where):
+    kw = {"noise": "noise: per_trial"} if where == "scenario" else {"unit_noise": "noise: per_trial"}
+    with System(noisy(tmp_path, **kw)) as a:
+        assert a.noise == {"joint": "per_trial"}          # not the valve: it has no seed
+        r = [run_trial(a, i) for i in range(3)]
+    with System(noisy(tmp_path, name="rep.yaml")) as b:
+        rep = run_trial(b, 0)
+    n = [x.signals["joint.theta"] - x.signals["joint.theta_true"] for x in r]
+    for i in range(3):
+        assert abs(np.std(n[i]) / THETA_NOISE - 1.0) < 0.1, i
+        assert r[i].seeds == {"joint": trial_seed(7, "joint", i)}
+    for i, j in ((0, 1), (0, 2), (1, 2)):
+        assert abs(np.corrcoef(n[i], n[j])[0, 1]) < 0.1, (i, j)     # new noise, not a copy
+        dtrue = r[j].signals["joint.theta_true"] - r[i].signals["joint.theta_true"]
+        assert 0 < np.sqrt(np.mean(dtrue ** 2)) < THETA_NOISE        # same motion, within noise
+    # trial 0 keeps the build seed: it is the repeatable run's trial 0, bit for bit
+    for name in rep.signals:
+        np.testing.assert_array_equal(r[0].signals[name], rep.signals[name])
+
+
+def test_per_trial_trial_i_is_a_fresh_system_with_that_seed(tmp_path):
+    s = noisy(tmp_path, noise="noise: per_trial")
+    with System(s) as a:
+        r2 = run_trial(a, 2)
+    seed = trial_seed(7, "joint", 2)
+    with System(noisy(tmp_path, extra=f", seed: {seed}", name="fixed.yaml")) as b:
+        assert b.noise == {}
+        ref = run_trial(b, 0)
+    for name in ref.signals:
+        np.testing.assert_array_equal(r2.signals[name], ref.signals[name])
+
+
+def test_per_trial_campaign_reruns_bit_identical_in_any_trial_order(tmp_path):
+    s = noisy(tmp_path, noise="noise: per_trial")
+    with System(s) as a:
+        first = {i: run_trial(a, i) for i in range(4)}
+    with System(noisy(tmp_path, noise="noise: per_trial", name="again.yaml")) as b:
+        again = {i: run_trial(b, i) for i in (3, 1, 0, 2, 1)}
+    for i in range(4):
+        for name in first[i].signals:
+            np.testing.assert_array_equal(first[i].signals[name], again[i].signals[name])
+    assert not np.array_equal(first[1].signals["joint.theta"], first[3].signals["joint.theta"])
+
+
+def test_repeatable_noise_gives_bit_identical_trials(tmp_path):
+    with System(noisy(tmp_path, noise="noise: repeatable")) as a:
+        r = [run_trial(a, i) for i in range(3)]
+        assert a.noise == {"joint": "repeatable", "valve": "repeatable"}
+    with System(noisy(tmp_path, name="default.yaml")) as b:       # no key: the same
+        d = run_trial(b, 5)
+    for x in r[1:] + [d]:
+        for name in x.signals:
+            np.testing.assert_array_equal(x.signals[name], r[0].signals[name])
+    assert np.std(r[0].signals["joint.theta"] - r[0].signals["joint.theta_true"]) > 0.5 * THETA_NOISE
+
+
+@pytest.mark.parametrize("path_taken", ["state", "reset", "reinstantiate"])
+def test_per_trial_noise_through_every_fmu_reset_path(tmp_path, path_taken, monkeypatch):
+    with System(noisy(tmp_path, noise="noise: per_trial")) as sys_:
+        ref = run_trial(sys_, 3)
+        if path_taken != "state":
+            for u in sys_.units.values():
+                u._state = None
+        if path_taken == "reinstantiate":
+            for u in sys_.units.values():
+                def broken_reset(*a, _u=u):
+                    raise Exception("reset not supported")
+                monkeypatch.setattr(u.slave, "reset", broken_reset)
+        run_trial(sys_, 1)
+        r = run_trial(sys_, 3)
+    for name in ref.signals:
+        np.testing.assert_array_equal(r.signals[name], ref.signals[name])
+
+
+@register_block("test_noise_interrupt")
+class _NoiseInterrupt:
+    at = None
+
+    def __init__(self, settings, context):
+        pass
+
+    def update(self, result, state):
+        if _NoiseInterrupt.at == result.index:
+            raise KeyboardInterrupt
+        return BlockOutput()
+
+
+def test_resume_of_a_per_trial_campaign_gives_the_uninterrupted_run(tmp_path):
+    from orchestrator.campaign import run_campaign
+    from orchestrator.rundir import RunDir
+    campaign = ("noise: per_trial\ncampaign:\n  max_trials: 4\n  stop: max-trials\n  blocks:\n"
+                "    - block: test_noise_interrupt\n")
+
+    def scen(name):
+        noisy(tmp_path, name=name)
+        p = tmp_path / name
+        p.write_text(p.read_text() + campaign)
+        return load_scenario(p)
+
+    full = run_campaign(scen("full.yaml"), RunDir(tmp_path / "full"))
+    _NoiseInterrupt.at = 2
+    rd = RunDir(tmp_path / "cut")
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_campaign(scen("cut.yaml"), rd)
+    finally:
+        _NoiseInterrupt.at = None
+    resumed = run_campaign(scen("cut.yaml"), rd, resume=True)
+    assert resumed.summary["n_trials"] == full.summary["n_trials"] == 4
+    runs = [RunDir(tmp_path / "full"), rd]
+    for i in range(4):
+        a, b = (r.read_trial(i)["result"] for r in runs)
+        for name in a.signals:
+            np.testing.assert_array_equal(a.signals[name], b.signals[name])
+    t1, t3 = (runs[1].read_trial(i)["result"].signals["joint.theta"] for i in (1, 3))
+    assert not np.array_equal(t1, t3)
