@@ -345,9 +345,11 @@ def main(argv=None):
 
 
 def scaling(joint, ctrl, tmp, exe, args, ref):
-    """Cost vs number of joints and vs trial length (cpu time, min of reps)."""
-    reps = 3
-    T_n = 2.0 if args.quick else 5.0
+    """Cost vs number of joints and vs trial length (cpu time, min of reps),
+    with a least-squares line ``cost = a + b x`` through each series: ``a``
+    is the fixed cost per trial, the residuals show any growth beyond linear."""
+    reps = args.reps
+    T_n = 2.0 if args.quick else 10.0
     rows = [("joints", n_j, T_n) for n_j in (1, 10, 37, 100)]
     lengths = (2.0, 5.0, 10.0) if args.quick else (5.0, 10.0, 30.0)
     rows += [("seconds", 37, T_l) for T_l in lengths]
@@ -366,7 +368,7 @@ def scaling(joint, ctrl, tmp, exe, args, ref):
               f"(wall min in parentheses)")
         print(f"{'joints':>7s}{'sim s':>7s}{'floor':>16s}{'orchestrator':>16s}{'engine':>16s}"
               f"{'orch/floor':>11s}   cpu ms per joint-second:  floor    orch")
-        per_f, per_o = [], []
+        per_f, per_o, xs, cost = [], [], [], {"floor": [], "orchestrator": []}
         for k2, n_j, T_c in rows:
             if k2 != kind:
                 continue
@@ -375,6 +377,9 @@ def scaling(joint, ctrl, tmp, exe, args, ref):
             js = n_j * T_c
             per_f.append(m["floor"][0] / js)
             per_o.append(m["orchestrator"][0] / js)
+            xs.append(n_j if kind == "joints" else T_c)
+            for k in cost:
+                cost[k].append(m[k][0])
             cells = "".join(f"{m[k][0]:8.3f} ({m[k][1]:5.2f})" for k in
                             ("floor", "orchestrator", "engine"))
             print(f"{n_j:7d}{T_c:7g}{cells}{m['orchestrator'][0] / m['floor'][0]:11.3f}"
@@ -382,6 +387,13 @@ def scaling(joint, ctrl, tmp, exe, args, ref):
         print(f"linearity: cpu cost per joint-second varies by x{max(per_f) / min(per_f):.3f} "
               f"(floor) and x{max(per_o) / min(per_o):.3f} (orchestrator), max/min over the "
               f"{kind} range")
+        unit = "joint" if kind == "joints" else "simulated s"
+        for k, y in cost.items():
+            b, a = np.polyfit(xs, y, 1)
+            res = np.asarray(y) - (a + b * np.asarray(xs))
+            print(f"line fit, {k}: cost = {a * 1e3:.2f} ms + {b * 1e3:.2f} ms per {unit}; "
+                  f"largest residual {np.max(np.abs(res)) * 1e3:.2f} ms "
+                  f"({np.max(np.abs(res) / np.asarray(y)) * 100:.1f} % of that point's cost)")
 
 
 if __name__ == "__main__":
