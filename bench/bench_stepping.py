@@ -346,8 +346,9 @@ def main(argv=None):
 
 def scaling(joint, ctrl, tmp, exe, args, ref):
     """Cost vs number of joints and vs trial length (cpu time, min of reps),
-    with a least-squares line ``cost = a + b x`` through each series: ``a``
-    is the fixed cost per trial, the residuals show any growth beyond linear."""
+    with least-squares lines (orchestrator cost vs floor cost; cost vs trial
+    length): the intercept is the fixed cost per trial, the residuals show
+    any growth beyond linear."""
     reps = args.reps
     T_n = 2.0 if args.quick else 10.0
     rows = [("joints", n_j, T_n) for n_j in (1, 10, 37, 100)]
@@ -387,11 +388,16 @@ def scaling(joint, ctrl, tmp, exe, args, ref):
         print(f"linearity: cpu cost per joint-second varies by x{max(per_f) / min(per_f):.3f} "
               f"(floor) and x{max(per_o) / min(per_o):.3f} (orchestrator), max/min over the "
               f"{kind} range")
-        unit = "joint" if kind == "joints" else "simulated s"
-        for k, y in cost.items():
-            b, a = np.polyfit(xs, y, 1)
-            res = np.asarray(y) - (a + b * np.asarray(xs))
-            print(f"line fit, {k}: cost = {a * 1e3:.2f} ms + {b * 1e3:.2f} ms per {unit}; "
+        # the joints differ (rows of joints.csv), so the FMU cost per joint is
+        # not constant over n; the orchestrator is judged against the floor
+        # (orch = a + b floor: b the marginal ratio, a the fixed cost per trial)
+        fits = [("orchestrator vs floor", cost["floor"], cost["orchestrator"], "floor-s")]
+        if kind == "seconds":
+            fits += [(f"{k} vs trial length", xs, y, "simulated s") for k, y in cost.items()]
+        for what, x, y, unit in fits:
+            b, a = np.polyfit(x, y, 1)
+            res = np.asarray(y) - (a + b * np.asarray(x))
+            print(f"line fit, {what}: cost = {a * 1e3:.2f} ms + {b:.4g} s per {unit}; "
                   f"largest residual {np.max(np.abs(res)) * 1e3:.2f} ms "
                   f"({np.max(np.abs(res) / np.asarray(y)) * 100:.1f} % of that point's cost)")
 
