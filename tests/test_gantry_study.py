@@ -213,3 +213,78 @@ def test_lifted_G_of_estimate_cases_equals_the_chain(case):
     m = {"zkin": np.column_stack([zk, zk]), "acc": np.column_stack([acc, acc])}
     zhat = estimate(case, m, models, fs, (4.5, 2.625))[:, 1]
     assert np.max(np.abs(G @ u - zhat)) < 1e-3 * np.max(np.abs(zhat))
+
+
+def _stage_ctx(scenario, tmp_path, name, kind, settings):
+    """A StageContext of a study stage ``name`` of ``kind`` on ``scenario``."""
+    from orchestrator.campaign import StageContext
+    from orchestrator.progress import Progress
+    from orchestrator.rundir import RunDir
+    from orchestrator.scenario import Loc, StageSpec
+    spec = StageSpec(name=name, kind=kind, loc=Loc(scenario.path, 1), settings=settings,
+                     tables_from=[], scenario=scenario)
+    return StageContext(spec, scenario, RunDir(tmp_path / name).create(), {},
+                        Progress(quiet=True))
+
+
+@pytest.mark.parametrize("kind, settings, expected", [
+    ("gantry_repeat", {"repeat": 2},
+     ["stages[st].settings: unknown key(s) 'repeat' (did you mean 'repeats'?)",
+      "for kind 'gantry_repeat' (valid: repeats, iterations, block)"]),
+    ("gantry_repeat", {"block": {"case": "1", "gama": 0.9}},
+     ["stages[st].settings.block: unknown key(s) 'gama' (did you mean 'gamma'?)",
+      "for block 'gantry_ilc'"]),
+    ("gantry_properties", {"path": {"sped": 0.1}},
+     ["stages[st].settings.path: unknown key(s) 'sped' (did you mean 'speed'?)",
+      "for square_path (valid: side, speed,"]),
+    ("gantry_report", {"case": {"1": "case1"}},
+     ["stages[st].settings: unknown key(s) 'case' (did you mean 'cases'?)"]),
+])
+def test_stage_settings_errors_name_file_stage_and_closest_key(case1, tmp_path, kind,
+                                                               settings, expected):
+    """A misspelt key of a study stage (or of the block / path settings inside it) is
+    refused before any trial, naming the scenario file, the key's place and the
+    closest valid key."""
+    from orchestrator.registry import STAGES
+    ctx = _stage_ctx(case1, tmp_path, "st", kind, settings)
+    with pytest.raises(ValueError) as e:
+        STAGES[kind](ctx)
+    msg = str(e.value)
+    assert msg.startswith(f"{case1.path}: ")
+    for part in expected:
+        assert part in msg, msg
+    assert not list((tmp_path / "st" / "trials").iterdir())
+
+
+def test_block_path_settings_error_names_the_key(case1):
+    with pytest.raises(ValueError, match=r"gantry_ilc\.path: unknown key\(s\) 'sped' "
+                                         r"\(did you mean 'speed'\?\) for square_path"):
+        _block(case1, {"case": "1", "analysis": False, "path": {"sped": 0.1}})
+
+
+def test_repeat_stage_manifest_and_non_repeatable_effects(case1, tmp_path):
+    """gantry_repeat (Fig. 17-18) with 2 repeats of nominal + 1 iteration: its run
+    directory gets a manifest (the FMUs' sha256, the unit seeds); iteration 0 is the
+    nominal 100 % of measure (31) in each repeat; the ILC iteration lowers it, by
+    different amounts in the two repeats (other friction and noise per trial index)."""
+    import json
+
+    from orchestrator.registry import STAGES
+    from orchestrator.system import derive_seed
+    from orchestrator.units import file_sha256
+    ctx = _stage_ctx(case1, tmp_path, "repeat", "gantry_repeat",
+                     {"repeats": 2, "iterations": 1, "block": {"case": "1"}})
+    out = STAGES["gantry_repeat"](ctx)
+    man = json.loads((tmp_path / "repeat" / "manifest.json").read_text())
+    assert man["stage"] == "repeat" and man["scenario_sha256"] == case1.sha256
+    assert set(man["fmus"]) == {"axis1", "axis2"}
+    for f in man["fmus"].values():
+        assert f["sha256"] == file_sha256(Path(f["path"]))
+    assert man["unit_seeds"] == {n: derive_seed(case1.seed, n)
+                                 for n in ("gantry", "axis1", "axis2")}
+    motor, tool = out["motor"], out["tool"]
+    assert motor.shape == tool.shape == (2, 2, 2)
+    assert np.allclose(motor[:, 0], 100.0) and np.allclose(tool[:, 0], 100.0, atol=1e-9)
+    assert np.all(motor[:, 1] < 60.0), motor
+    assert np.all(np.array(out["spread_motor"])[1] > 0.0), out["spread_motor"]
+    assert (tmp_path / "repeat" / "plots" / "fig17_18_repeat.png").is_file()

@@ -7,8 +7,49 @@ import difflib
 from pathlib import Path
 
 
+def check_keys(settings, allowed, where: str, owner: str) -> dict:
+    """A copy of ``settings``, refusing keys not in ``allowed``.
+
+    Parameters
+    ----------
+    settings : dict or None
+        The settings as given in the scenario.
+    allowed : iterable of str
+        The keys the owner knows (the message lists them in this order).
+    where : str
+        Where the settings stand, opening the message
+        (``scen.yaml: stages[repeat].settings.block``).
+    owner : str
+        What reads them (``kind 'gantry_repeat'``, ``block 'gantry_ilc'``).
+
+    Raises
+    ------
+    ValueError
+        Naming ``where``, each unknown key with the closest valid one, the
+        owner and the valid keys.
+
+    Examples
+    --------
+    >>> check_keys({"reps": 2}, ("reps", "n"), "s.yaml: x", "kind 'k'")
+    {'reps': 2}
+    >>> check_keys({"rep": 2}, ("reps", "n"), "s.yaml: x", "kind 'k'")
+    Traceback (most recent call last):
+    ...
+    ValueError: s.yaml: x: unknown key(s) 'rep' (did you mean 'reps'?) for kind 'k' (valid: reps, n)
+    """
+    allowed = tuple(allowed)
+    s = dict(settings or {})
+    bad = [k for k in s if k not in allowed]
+    if bad:
+        hints = [f"'{k}'" + (f" (did you mean '{m[0]}'?)" if (m := difflib.get_close_matches(
+            str(k), allowed, 1)) else "") for k in bad]
+        raise ValueError(f"{where}: unknown key(s) {', '.join(hints)} for {owner} "
+                         f"(valid: {', '.join(allowed)})")
+    return s
+
+
 def stage_settings(ctx, allowed) -> dict:
-    """A copy of the stage's settings, refusing unknown keys.
+    """A copy of the stage's settings, refusing unknown keys (:func:`check_keys`).
 
     Parameters
     ----------
@@ -23,16 +64,8 @@ def stage_settings(ctx, allowed) -> dict:
         Naming the scenario file, ``stages[<name>].settings``, each unknown
         key with the closest valid one, and the valid keys.
     """
-    allowed = tuple(allowed)
-    s = dict(ctx.settings or {})
-    bad = [k for k in s if k not in allowed]
-    if bad:
-        hints = [f"'{k}'" + (f" (did you mean '{m[0]}'?)" if (m := difflib.get_close_matches(
-            k, allowed, 1)) else "") for k in bad]
-        raise ValueError(f"{ctx.scenario.path}: stages[{ctx.stage.name}].settings: unknown "
-                         f"key(s) {', '.join(hints)} for kind '{ctx.stage.kind}' "
-                         f"(valid: {', '.join(allowed)})")
-    return s
+    return check_keys(ctx.settings, allowed, f"{ctx.scenario.path}: stages[{ctx.stage.name}]"
+                      f".settings", f"kind '{ctx.stage.kind}'")
 
 
 def stage_summary(ctx, wall: float, **extra) -> None:
@@ -42,9 +75,14 @@ def stage_summary(ctx, wall: float, **extra) -> None:
                               "stopped_because": "max-trials", **extra, "wall_time_s": wall})
 
 
-def write_manifest(ctx, system) -> None:
-    """manifest.json of a stage that runs trials (scenario and FMU hashes, seeds)."""
+def write_manifest(ctx, system=None) -> None:
+    """manifest.json of a stage: scenario hash, package versions, and for a
+    stage that runs trials on ``system`` its FMU hashes and unit seeds (none
+    for a stage that only reads other run directories, ``system=None``)."""
     from orchestrator.system import derive_seed
+    if system is None:
+        ctx.rundir.write_manifest(ctx.scenario, {}, {}, stage=ctx.stage.name)
+        return
     seeds = {n: derive_seed(ctx.scenario.seed, n) for n in system.wiring.instances}
     ctx.rundir.write_manifest(ctx.scenario, system.fmu_files(), seeds, stage=ctx.stage.name)
 

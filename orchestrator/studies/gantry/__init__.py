@@ -21,13 +21,15 @@ Registered on import (see ``orchestrator/README.md`` for the interfaces):
 * figure ``gantry_case`` (:mod:`.figures`) for ``cosim report`` of one case's
   run directory.
 
-The modules: :mod:`.paper` (the paper's values and the cases),
-:mod:`.settings`, :mod:`.reference` (path, commands, measured signals),
+The modules: :mod:`.paper` (the paper's values and the cases), :mod:`.log`
+(the user's log line), :mod:`.reference` (path, commands, measured signals),
 :mod:`.experiments`, :mod:`.models` (identification), :mod:`.estimation`
 (complementary / Kalman between trials), :mod:`.ilc_block`, :mod:`.case_run`
 (a case's run directory read back), :mod:`.figures`, :mod:`.report`,
-:mod:`.stages`. The robust Q filter of cases 2-3 is
-:func:`controllers.ilc.robust.robust_qbar`.
+:mod:`.stages`. Helpers shared with other studies (checked settings, the
+stage summary and manifest, a trial that must succeed, the start and end of
+a figure) are in :mod:`orchestrator.studies.common`. The robust Q filter of
+cases 2-3 is :func:`controllers.ilc.robust.robust_qbar`.
 
 Units: SI inside (m, rad, s); mm and um only in figures and the report,
 labelled. The ILC runs at the rate of the command source (250 Hz, Ts = 4 ms).

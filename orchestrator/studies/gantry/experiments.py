@@ -16,30 +16,9 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestrator.studies.common import run_checked, write_manifest
 from orchestrator.studies.gantry.reference import (DEFAULT_SIGNALS, Reference, command_table,
                                                    gantry_params, make_reference, measured)
-
-
-def run_checked(ctx, system, index: int, tables: dict, what: str | None = None):
-    """``ctx.run_trial`` that raises if the trial failed (a study cannot go on without it).
-
-    Parameters
-    ----------
-    ctx : orchestrator.campaign.StageContext
-        The stage running the trial.
-    system : orchestrator.system.System
-        Built system.
-    index : int
-        Trial index (selects the trial-to-trial effects of the mechanism).
-    tables : dict
-        Source name -> table for this trial.
-    what : str
-        The trial in the message (default ``trial <index>``).
-    """
-    res = ctx.run_trial(system, index, tables)
-    if res.status != "ok":
-        raise RuntimeError(f"{what or f'trial {index}'} failed: {res.error}")
-    return res
 
 
 def smooth_prbs(n: int, fs: float, amplitude: float, samples_per_bit: int, cutoff_hz: float,
@@ -107,12 +86,14 @@ def run_experiments(ctx, settings: dict) -> dict:
     scen = ctx.scenario
     fs = float(scen.sources["command"].rate)
     names = settings.get("signals") or DEFAULT_SIGNALS
-    ref = make_reference(scen, settings.get("path"), fs)
+    where = f"{scen.path}: stages[{ctx.stage.name}].settings.path"
+    ref = make_reference(scen, settings.get("path"), fs, where)
     slow_path = dict(settings.get("path") or {})
     slow_path["speed"] = float(settings.get("slow_speed", 0.01))
-    ref_slow = make_reference(scen, slow_path, fs)
+    ref_slow = make_reference(scen, slow_path, fs, where)
     system = ctx.build_system()
     try:
+        write_manifest(ctx, system)
         n = int(round(float(scen.duration_s) * fs))
         if ref_slow.n > n + 1:
             raise ValueError(f"gantry_properties: duration_s = {float(scen.duration_s)} s is "
@@ -121,9 +102,10 @@ def run_experiments(ctx, settings: dict) -> dict:
         out = {"fs": fs, "ref_fast": ref, "ref_slow": ref_slow}
         idx = 0
 
-        def go(q, qd, m):
+        def go(q, qd, m, what):
             nonlocal idx
-            res = run_checked(ctx, system, idx, {"command": command_table(system, q, qd)})
+            res = run_checked(ctx, system, idx, {"command": command_table(system, q, qd)},
+                              f"gantry_properties: {what} (trial {idx})")
             idx += 1
             d = measured(res, m, ref.kin, names)
             d["q_cmd"] = q[:m]
@@ -134,13 +116,14 @@ def run_experiments(ctx, settings: dict) -> dict:
                 d["torque"] = np.column_stack(d["torque"])
             return d
 
-        out["fast"] = [go(ref.ry, ref.ryd, ref.n) for _ in range(int(settings.get("repeat", 5)))]
-        out["slow"] = go(ref_slow.ry, ref_slow.ryd, ref_slow.n)
+        out["fast"] = [go(ref.ry, ref.ryd, ref.n, f"nominal run {j + 1}")
+                       for j in range(int(settings.get("repeat", 5)))]
+        out["slow"] = go(ref_slow.ry, ref_slow.ryd, ref_slow.n, "slow run")
         times = settings.get("step_times", [0.2, 0.5 * float(scen.duration_s) + 0.2])
         out["steps"] = []
         for amp in settings.get("step_amplitudes", [0.001, 0.0015, 0.002]):
             q, qd = step_command(ref, n, fs, float(amp), times)
-            d = go(q, qd, n)
+            d = go(q, qd, n, f"{1e3 * float(amp):g} mm step")
             d["amplitude"] = float(amp)
             out["steps"].append(d)
         out["prbs"] = []
@@ -153,7 +136,7 @@ def run_experiments(ctx, settings: dict) -> dict:
                                  for i in range(2)]) / ref.kin.rho
             q[: int(0.2 * fs)] = 0.0                   # start at rest
             qd = np.gradient(q, 1.0 / fs, axis=0)
-            d = go(q, qd, n)
+            d = go(q, qd, n, f"PRBS run {j + 1}")
             d["r"] = np.column_stack(ref.kin.forward(q[:, 0], q[:, 1]))
             out["prbs"].append(d)
         return out

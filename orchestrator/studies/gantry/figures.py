@@ -12,24 +12,12 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.registry import register_figure
+from orchestrator.studies.common import pyplot, save_figure
 from orchestrator.studies.gantry.case_run import read_case
 from orchestrator.studies.gantry.paper import CASE_TITLE
 
-
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def _save(fig, path: Path, title: str) -> Path:
-    """Title, layout, write (120 dpi) and close: the end of every figure here."""
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    _plt().close(fig)
-    return path
+#: resolution of every figure of the study, dots per inch
+DPI = 120
 
 
 def _tool_path(ax, r, curves, title):
@@ -74,7 +62,7 @@ def property_figures(path: Path, data: dict, out: dict) -> list[Path]:
         ``estimates``).
     """
     from scipy import signal
-    plt = _plt()
+    plt = pyplot()
     plots = Path(path) / "plots"
     plots.mkdir(parents=True, exist_ok=True)
     files = []
@@ -86,8 +74,8 @@ def property_figures(path: Path, data: dict, out: dict) -> list[Path]:
                                  (axs[1], "ref_fast", "fast", "v = 100 mm/s")):
         d = data[dkey] if dkey == "slow" else data[dkey][0]
         _tool_path(ax, data[key].r, [("measured (gauges)", d["z"], "b-")], title)
-    files.append(_save(fig, plots / "fig04_nominal.png",
-                       "Fig. 4 analogue: nominal performance (no ILC)"))
+    files.append(save_figure(fig, plots / "fig04_nominal.png", dpi=DPI,
+                             title="Fig. 4 analogue: nominal performance (no ILC)"))
 
     if len(data["fast"]) > 1:
         fig, axs = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
@@ -97,9 +85,9 @@ def property_figures(path: Path, data: dict, out: dict) -> list[Path]:
             for j, d in enumerate(data["fast"][1:], start=2):
                 ax.plot(t, 1e3 * rho * (q1[:, i] - d["q"][:, i]), lw=0.8, label=f"j = {j}")
         _time_rows(axs, lambda i: f"cart {i + 1} [mm]", ncol=4)
-        files.append(_save(fig, plots / "fig07_repeatability.png",
-                           "Fig. 7 analogue: repeatability, eq. (2): (q_1 - q_j) / eta, "
-                           "tool side"))
+        files.append(save_figure(fig, plots / "fig07_repeatability.png", dpi=DPI,
+                                 title="Fig. 7 analogue: repeatability, eq. (2): "
+                                       "(q_1 - q_j) / eta, tool side"))
 
     mm = out.get("motor_models")
     if mm and data["steps"]:
@@ -113,9 +101,10 @@ def property_figures(path: Path, data: dict, out: dict) -> list[Path]:
             ax.plot(t, 1e3 * rho * d["q"][:, i], "b-", lw=1, label="measured")
             ax.plot(t, 1e3 * rho * y, "r:", lw=1.5, label="model (3)")
         _time_rows(axs, lambda i: f"motor {i + 1} [mm]")
-        files.append(_save(fig, plots / "fig08_motor_models.png",
-                           f"Fig. 8 analogue: motor models, {1e3 * d['amplitude']:g} mm step "
-                           f"(divided by the gear ratio)"))
+        files.append(save_figure(fig, plots / "fig08_motor_models.png", dpi=DPI,
+                                 title=f"Fig. 8 analogue: motor models, "
+                                       f"{1e3 * d['amplitude']:g} mm step "
+                                       f"(divided by the gear ratio)"))
 
     tm = out.get("tool_models")
     if tm:
@@ -137,8 +126,9 @@ def property_figures(path: Path, data: dict, out: dict) -> list[Path]:
             for a in axs[:, j]:
                 a.grid(alpha=0.3, which="both")
         axs[0, 0].legend(fontsize=7)
-        files.append(_save(fig, plots / "fig09_models.png",
-                           "Fig. 9 analogue: identified black-box models (diagonal elements)"))
+        files.append(save_figure(fig, plots / "fig09_models.png", dpi=DPI,
+                                 title="Fig. 9 analogue: identified black-box models "
+                                       "(diagonal elements)"))
 
     est = out.get("estimates")
     if est:
@@ -152,16 +142,16 @@ def property_figures(path: Path, data: dict, out: dict) -> list[Path]:
                     ax.plot(t, 1e6 * (z[:, i] - np.asarray(est[key])[:, i]), style, lw=0.8,
                             label=label)
         _time_rows(axs, lambda i: f"{'xy'[i]} error [um]", ncol=3)
-        files.append(_save(fig, plots / "fig10_estimation.png",
-                           "Fig. 10 analogue: estimation error z - z_hat, nominal 100 mm/s "
-                           "square"))
+        files.append(save_figure(fig, plots / "fig10_estimation.png", dpi=DPI,
+                                 title="Fig. 10 analogue: estimation error z - z_hat, "
+                                       "nominal 100 mm/s square"))
     return files
 
 
 def repeat_figure(motor: np.ndarray, tool: np.ndarray, plots: Path) -> Path:
     """Fig. 17 / 18 analogue: spread and mean of measure (31) over the repeats;
     ``motor``, ``tool``: (repeats, iterations + 1, 2), %."""
-    plt = _plt()
+    plt = pyplot()
     reps, n_it = motor.shape[:2]
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.6))
     it = np.arange(n_it)
@@ -174,8 +164,8 @@ def repeat_figure(motor: np.ndarray, tool: np.ndarray, plots: Path) -> Path:
         _measure31_axes(ax, f"{title}: spread over {reps} repeats")
         ax.legend(fontsize=7)
     plots.mkdir(parents=True, exist_ok=True)
-    return _save(fig, plots / "fig17_18_repeat.png",
-                 "Fig. 17 / 18 analogue: case 1 repeated from identical first inputs")
+    return save_figure(fig, plots / "fig17_18_repeat.png", dpi=DPI,
+                       title="Fig. 17 / 18 analogue: case 1 repeated from identical first inputs")
 
 
 def frequency_figure(blk, plots: Path) -> Path:
@@ -190,7 +180,7 @@ def frequency_figure(blk, plots: Path) -> Path:
     plots : pathlib.Path
         Directory of the figure ``case<case>_frequency.png``.
     """
-    plt = _plt()
+    plt = pyplot()
     w = np.linspace(1e-3, np.pi, 2048)
     f = w * blk.fs / (2 * np.pi)
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.6), sharey=True)
@@ -205,15 +195,15 @@ def frequency_figure(blk, plots: Path) -> Path:
         ax.grid(alpha=0.3, which="both")
     axs[0].legend(fontsize=7)
     plots.mkdir(parents=True, exist_ok=True)
-    return _save(fig, plots / f"case{blk.case}_frequency.png",
-                 f"{CASE_TITLE[blk.case]}: frequency-domain convergence picture "
-                 f"(Fig. 19 / 23 analogue)")
+    return save_figure(fig, plots / f"case{blk.case}_frequency.png", dpi=DPI,
+                       title=f"{CASE_TITLE[blk.case]}: frequency-domain convergence picture "
+                             f"(Fig. 19 / 23 analogue)")
 
 
 def cases_figure(cases: dict, plots: Path) -> list:
     """Fig. 22 analogue: the tool-side measure (31) of every case per iteration;
     ``cases``: case -> :func:`read_case` output."""
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.6), sharey=True)
     for case, c in cases.items():
         it = np.arange(len(c["tool"]))
@@ -222,8 +212,8 @@ def cases_figure(cases: dict, plots: Path) -> list:
     for i, ax in enumerate(axs):
         _measure31_axes(ax, f"tool side, {'xy'[i]}-direction")
     axs[1].legend(fontsize=7)
-    return [_save(fig, plots / "fig22_cases.png",
-                  "Fig. 22 analogue: tool-side error measure (31) for the cases")]
+    return [save_figure(fig, plots / "fig22_cases.png", dpi=DPI,
+                        title="Fig. 22 analogue: tool-side error measure (31) for the cases")]
 
 
 @register_figure("gantry_case")
@@ -231,7 +221,7 @@ def case_figures(run_dir, summary, out_dir) -> list:
     """Measure (31) per iteration (Fig. 12, 16), the tool path of the nominal and
     the last iteration (Fig. 15, 20, 24) and the errors over time (Fig. 13, 14)
     of one case's run directory, into ``out_dir``."""
-    plt = _plt()
+    plt = pyplot()
     c = read_case(run_dir)
     case = c["meta"]["case"]
     out_dir = Path(out_dir)
@@ -245,8 +235,8 @@ def case_figures(run_dir, summary, out_dir) -> list:
     for ax, side in zip(axs, ("motor", "tool")):
         _measure31_axes(ax, f"{side} side, eq. (31)")
         ax.legend(fontsize=7)
-    files.append(_save(fig, out_dir / f"case{case}_measure31.png",
-                       f"{CASE_TITLE[case]}: Fig. 12 / 16 analogue"))
+    files.append(save_figure(fig, out_dir / f"case{case}_measure31.png", dpi=DPI,
+                             title=f"{CASE_TITLE[case]}: Fig. 12 / 16 analogue"))
     if "last" not in c:
         return files
     L = slice(*c["meta"]["learning"])
@@ -256,9 +246,9 @@ def case_figures(run_dir, summary, out_dir) -> list:
         d = c[key]
         _tool_path(ax, c["r"][L], [("kinematics", d["zkin"][L], "g-"),
                                    ("measured", d["z"][L], "b-")], title)
-    files.append(_save(fig, out_dir / f"case{case}_toolpath.png",
-                       f"{CASE_TITLE[case]}: tool performance on the learning part "
-                       f"(Fig. 15 / 20 / 24 analogue)"))
+    files.append(save_figure(fig, out_dir / f"case{case}_toolpath.png", dpi=DPI,
+                             title=f"{CASE_TITLE[case]}: tool performance on the learning "
+                                   f"part (Fig. 15 / 20 / 24 analogue)"))
     fs = float(c["meta"]["fs"])
     rho = c["kin"].rho
     t = np.arange(len(c["r"])) / fs
@@ -278,7 +268,7 @@ def case_figures(run_dir, summary, out_dir) -> list:
             a.grid(alpha=0.3)
         axs[1, i].set_xlabel("time [s]")
     axs[0, 0].legend(fontsize=7)
-    files.append(_save(fig, out_dir / f"case{case}_errors.png",
-                       f"{CASE_TITLE[case]}: errors over time, learning part shaded "
-                       f"(Fig. 13 / 14 analogue)"))
+    files.append(save_figure(fig, out_dir / f"case{case}_errors.png", dpi=DPI,
+                             title=f"{CASE_TITLE[case]}: errors over time, learning part "
+                                   f"shaded (Fig. 13 / 14 analogue)"))
     return files

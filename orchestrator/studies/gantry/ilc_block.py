@@ -22,7 +22,7 @@ from orchestrator.studies.gantry.paper import CASES, PAPER
 from orchestrator.studies.gantry.reference import (DEFAULT_SIGNALS, command_table,
                                                    make_reference, measured, motor_command,
                                                    tool_command)
-from orchestrator.studies.gantry.settings import log
+from orchestrator.studies.gantry.log import log
 
 ILC_KEYS = {
     "case": "1 (motor angles), 2a (complementary estimate), 2b (Kalman estimate), "
@@ -145,7 +145,8 @@ class GantryIlc:
                              f"got {s.get('case')!r}")
         self.ctx = context
         self.fs = context.source_rate("command")
-        self.ref = make_reference(context.scenario, s.get("path"), self.fs)
+        self.ref = make_reference(context.scenario, s.get("path"), self.fs,
+                                  where="gantry_ilc.path")
         self.names = s.get("signals") or DEFAULT_SIGNALS
         self.gamma = float(s.get("gamma", PAPER["gamma"]))
         self.delta = int(s.get("delta", PAPER["delta"]))

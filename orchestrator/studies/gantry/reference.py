@@ -10,7 +10,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from orchestrator.studies.gantry.settings import check_settings
+from orchestrator.studies.common import check_keys
 
 #: keyword arguments of plants.gantry_tau.trajectory.square_path a scenario may set
 PATH_KEYS = ("side", "speed", "a_max", "dwell", "rounds", "rest_before", "rest_after",
@@ -70,7 +70,8 @@ class Reference:
         return self.path.n
 
 
-def make_reference(scenario, path_settings: dict | None, fs: float) -> Reference:
+def make_reference(scenario, path_settings: dict | None, fs: float,
+                   where: str = "path") -> Reference:
     """The square path of section 3.1 and its rigid-IK motor references.
 
     Parameters
@@ -82,12 +83,15 @@ def make_reference(scenario, path_settings: dict | None, fs: float) -> Reference
         (speed m/s, a_max m/s^2, dwell s, ...; see :data:`PATH_KEYS`).
     fs : float
         Sample rate, Hz (the command source's rate).
+    where : str
+        Where ``path_settings`` stand in the scenario, for the message on an
+        unknown key (``s.yaml: stages[properties].settings.path``).
     """
     from plants.gantry_tau.kinematics import Kinematics
     from plants.gantry_tau.trajectory import square_path
     p = gantry_params(scenario)
     kin = Kinematics(p.link_length, p.track_y, p.plate_e, p.rho)
-    ps = check_settings("gantry path settings", path_settings, PATH_KEYS)
+    ps = check_keys(path_settings, PATH_KEYS, where, "square_path")
     if "learn_sides" in ps:
         ps["learn_sides"] = tuple(ps["learn_sides"])
     path = square_path(fs=fs, **ps)

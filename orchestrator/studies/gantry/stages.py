@@ -16,18 +16,20 @@ import time
 import numpy as np
 
 from orchestrator.registry import register_stage
+from orchestrator.studies.common import (check_keys, run_checked, stage_settings, stage_summary,
+                                         write_manifest)
 from orchestrator.studies.gantry.case_run import read_case
 from orchestrator.studies.gantry.estimation import tune_estimators
-from orchestrator.studies.gantry.experiments import (impulse_resonances, run_checked,
-                                                     run_experiments, save_experiments)
+from orchestrator.studies.gantry.experiments import (impulse_resonances, run_experiments,
+                                                     save_experiments)
 from orchestrator.studies.gantry.figures import (case_figures, cases_figure, property_figures,
                                                  repeat_figure)
-from orchestrator.studies.gantry.ilc_block import GantryIlc
+from orchestrator.studies.gantry.ilc_block import ILC_KEYS, GantryIlc
+from orchestrator.studies.gantry.log import log
 from orchestrator.studies.gantry.models import identify
 from orchestrator.studies.gantry.paper import CASES, PAPER
 from orchestrator.studies.gantry.reference import command_table
 from orchestrator.studies.gantry.report import report_markdown, table1
-from orchestrator.studies.gantry.settings import check_settings, log
 
 PROPERTY_KEYS = {
     "path": "square path settings (square_path keyword arguments), SI",
@@ -61,13 +63,6 @@ REPORT_KEYS = {"cases": "case -> stage name of its campaign (default case1, case
                "table_iterations": "[first, last] iterations averaged for Table 1 (paper 5, 10)"}
 
 
-def stage_summary(ctx, wall: float, **extra) -> None:
-    """summary.json of a procedure stage: no trials of its own, ``extra`` keys,
-    its own wall time, s (the study adds the contract keys it lacks)."""
-    ctx.rundir.write_summary({"scenario": ctx.scenario.name, "trials": [], "best_trial": None,
-                              "stopped_because": "max-trials", **extra, "wall_time_s": wall})
-
-
 @register_stage("gantry_properties")
 def properties_stage(ctx) -> dict:
     """Experiments and models of sections 3-4 and 6; writes figures into plots/
@@ -75,7 +70,7 @@ def properties_stage(ctx) -> dict:
 
     Returns the models for the ILC blocks and ``tables = {"command": nominal}``.
     """
-    s = check_settings("gantry_properties", ctx.settings, PROPERTY_KEYS)
+    s = stage_settings(ctx, PROPERTY_KEYS)
     t0 = time.monotonic()
     data = run_experiments(ctx, s)
     t_exp = time.monotonic() - t0
@@ -112,14 +107,18 @@ def repeat_stage(ctx) -> dict:
     """
     from orchestrator.campaign import BlockContext, CampaignState
     t0 = time.monotonic()
-    s = check_settings("gantry_repeat", ctx.settings, REPEAT_KEYS)
+    s = stage_settings(ctx, REPEAT_KEYS)
     reps, iters = int(s.get("repeats", 5)), int(s.get("iterations", 5))
-    settings = dict(s.get("block") or {"case": "1"})
+    # a campaign's block settings are checked at load; these are the stage's own
+    settings = check_keys(s.get("block") or {"case": "1"}, ILC_KEYS,
+                          f"{ctx.scenario.path}: stages[{ctx.stage.name}].settings.block",
+                          "block 'gantry_ilc'")
     settings.setdefault("analysis", False)
     motor = np.zeros((reps, iters + 1, 2))
     tool = np.zeros((reps, iters + 1, 2))
     system = ctx.build_system()
     try:
+        write_manifest(ctx, system)
         for rep in range(reps):
             blk = GantryIlc(settings, BlockContext(ctx.scenario, system, ctx.outputs, None))
             ref = blk.ref
@@ -146,7 +145,8 @@ def repeat_stage(ctx) -> dict:
 def report_stage(ctx) -> dict:
     """Table 1 analogue, Fig. 22, the per-case figures and ``report.md`` from the
     run directories of the study's other stages (siblings of this one)."""
-    s = check_settings("gantry_report", ctx.settings, REPORT_KEYS)
+    s = stage_settings(ctx, REPORT_KEYS)
+    write_manifest(ctx)                  # reads the other stages' directories: no FMUs
     root = ctx.rundir.path.parent
     stages = s.get("cases") or {c: f"case{c}" for c in CASES}
     cases = {}
