@@ -9,6 +9,7 @@
 name: humanoid_from_model
 description: seed 000 scenario 2 - no manual command; identification on the worn robot, model-inversion start, ILC
 seed: 0
+noise: per_trial      # sensor noise differs from trial to trial, as on the robot (the stop rule sees it)
 duration_s: 30
 
 sets:

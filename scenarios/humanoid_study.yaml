@@ -18,6 +18,7 @@
 name: humanoid_study
 description: seed 000 end to end - nominal run, reference, identification, two ILC campaigns
 seed: 0
+noise: per_trial      # sensor noise differs from trial to trial, as on the robot (the stop rule sees it)
 duration_s: 30
 
 sets:
@@ -168,6 +169,7 @@ stages:
   - name: noise_floor                        # experiment for the report's discussion: does
     kind: humanoid_noise_floor               # non-repeatable sensor noise fire the stop rule?
     overrides:
+      noise: repeatable                      # this stage makes its own per-trial arm (fresh Systems)
       sets: {joints: {members: [base_bend, torso_bend, l_arm_swing, l_elbow_bend, head_nod,
                                 l_index, mouth]}}
       units:

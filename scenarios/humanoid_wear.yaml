@@ -8,6 +8,7 @@
 name: humanoid_wear
 description: seed 000 scenario 1 - worn robot (K_theta/4 on 26 joints), ILC from the manual command
 seed: 0
+noise: per_trial      # sensor noise differs from trial to trial, as on the robot (the stop rule sees it)
 duration_s: 30
 
 sets:

@@ -19,8 +19,12 @@ def _fmt(v, unit="", scale=1.0, digits=3):
 
 def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dict | None,
                     stage_times: dict, figures: list, study: Path,
-                    floor: dict | None = None) -> str:
-    """report.md of the study: the simulated headline numbers beside the paper's."""
+                    floor: dict | None = None, noise: str | None = None) -> str:
+    """report.md of the study: the simulated headline numbers beside the paper's.
+
+    ``noise`` is the scenario's ``noise`` key ("per_trial", "repeatable" or
+    None), so the discussion says which kind of sensor noise the campaigns saw.
+    """
     man, mod = results.get("from_manual"), results.get("from_model")
     nom = nominal.get("nominal_error")
     names = nominal.get("joints") or []
@@ -84,7 +88,7 @@ def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dic
                                              for k, v in each.items())
                   + f". The step delay is within {ident['delay_tolerance']:.0%} of the "
                   f"white-noise T on {ok_t} joints (paper: all).", ""]
-    lines += _discussion(man, mod, nom, ident)
+    lines += _discussion(man, mod, nom, ident, noise)
     if floor:
         r, p = floor["runs"]["repeatable"], floor["runs"]["per_trial"]
         lines += ["## Experiment: non-repeatable sensor noise", "",
@@ -102,8 +106,11 @@ def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dic
                   "RMS error after " + str(len(sweep["curves"][str(sweep["gammas"][0])]))
                   + " trials: " + ", ".join(f"gamma {g:g}: {_fmt(v, ' mrad', 1e3)}"
                                              for g, v in last.items())
-                  + ". Without trial-to-trial noise only the speed side of the paper's "
-                  "trade-off (speed against noise amplification) shows.", ""]
+                  + (". With the robot's own sensor noise (new every trial here) far below "
+                     "the error left, only the speed side of the paper's trade-off (speed "
+                     "against noise amplification) shows." if noise == "per_trial" else
+                     ". Without trial-to-trial noise only the speed side of the paper's "
+                     "trade-off (speed against noise amplification) shows."), ""]
     lines += ["## Figures", ""]
     for f in figures:
         rel = Path(f).relative_to(study)
@@ -134,7 +141,7 @@ def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dic
     return "\n".join(lines) + "\n"
 
 
-def _discussion(man, mod, nom, ident) -> list[str]:
+def _discussion(man, mod, nom, ident, noise=None) -> list[str]:
     """Where the simulation agrees with the paper and where not, from the numbers."""
     out = ["## Agreement with the paper", ""]
     if man and mod:
@@ -162,9 +169,13 @@ def _discussion(man, mod, nom, ident) -> list[str]:
                        f"trials allowed (last change {last:+.1%} per trial), so the paper's "
                        "stop rule did not fire.")
     if man or mod:
-        out.append("- Why the simulation learns longer and further than the robot: it "
-                   "repeats itself exactly from trial to trial (the sensor noise is seeded "
-                   "per run, not per trial, and nothing else varies), so the P-type update "
+        why = ("its only non-repeatable effect is the joints' sensor noise (drawn anew "
+               "every trial, `noise: per_trial`), which is small beside the error left, "
+               "and nothing else varies" if noise == "per_trial" else
+               "it repeats itself exactly from trial to trial (the sensor noise is seeded "
+               "per run, not per trial, and nothing else varies)")
+        out.append("- Why the simulation learns longer and further than the robot: "
+                   + why + ", so the P-type update "
                    "keeps removing the repeatable error until only what it cannot learn is "
                    "left (sensor quantization and noise, error the 2 Hz filter does not pass, "
                    "command limits, components past the joints' 90-degree phase). We did not "

@@ -93,7 +93,8 @@ def report_stage(ctx) -> dict:
         pd.mkdir(exist_ok=True)
         figs += figure_joint_rms(study / stage, summ, pd)
     walls = {k: v for k, v in stage_times(study).items() if k != ctx.rundir.path.name}
-    text = report_markdown(results, nominal, ident, sweep, walls, figs, study, floor)
+    text = report_markdown(results, nominal, ident, sweep, walls, figs, study, floor,
+                           noise=ctx.scenario.noise)
     (ctx.rundir.path / "report.md").write_text(text)
     shutil.copyfile(ctx.rundir.path / "report.md", study / "report.md")
     headline = {k: {kk: v for kk, v in r.items() if kk not in ("metrics",
