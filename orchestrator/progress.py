@@ -59,6 +59,7 @@ class Progress:
         """The learning block's metric of a finished trial."""
         if self.quiet or metric is None:
             return
-        self.stream.write(f"  trial {index}: error {metric:.6g}"
-                          f"{'  (best so far)' if best == index else ''}\n")
+        # the progress lines count trials from 1; summary.json indexes them from 0
+        self.stream.write(f"  error {metric:.6g} (summary.json index {index}"
+                          f"{', best so far' if best == index else ''})\n")
         self.stream.flush()
