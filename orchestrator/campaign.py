@@ -244,6 +244,8 @@ def _merged(tables: dict, new: dict) -> dict:
 def _entry(res: TrialResult, metric, info: dict):
     m = None if metric is None or not math.isfinite(float(metric)) else float(metric)
     e = {"index": res.index, "error": m, "status": res.status, "t_end_s": res.t_end}
+    if res.seeds:                 # per-trial noise: which seed each instance had (rundir.py)
+        e["seeds"] = dict(res.seeds)
     e.update({k: v for k, v in (info or {}).items() if k not in e})
     return e, (float(metric) if metric is not None else None)
 

@@ -7,7 +7,8 @@
                            versions, seeds, command line
       summary.json         the contract keys (scenario, trials, best_trial,
                            stopped_because, wall_time_s) and more; rewritten
-                           after every trial
+                           after every trial; a trial entry has ``seeds``
+                           ({instance: seed}) when some unit is per-trial
       trials/trial_000.h5  one file per trial, written when the trial ends
       best_command.h5      the source tables of the best trial
       plots/               figures (cosim report)
@@ -18,8 +19,11 @@ h5py): ``/time/<recorder>`` (s), ``/signals/<signal>`` (SI, attributes
 :class:`~orchestrator.trial.DerivedSignal`, has ``derived = True`` and
 ``recorder`` naming its ``/time`` vector: a recorder's, or its own
 ``/time/derived:<signal>``), ``/tables/<source>`` (the command played), ``/next_tables/<source>`` (the command of the next trial, written
-once the between-trial blocks ran), ``/block_state/<i>/<key>``; file
-attributes ``index``, ``status``, ``error``, ``metric``, ``t_end``.
+once the between-trial blocks ran), ``/block_state/<i>/<key>``, ``/seeds/<instance>``
+(a scalar int64 per unit instance whose sensor noise is drawn anew every trial,
+``noise: per_trial``: the seed it had in this trial,
+:func:`orchestrator.system.trial_seed`; the group is absent when no unit is
+per-trial); file attributes ``index``, ``status``, ``error``, ``metric``, ``t_end``.
 
 Every file is written to a temporary name and renamed, so a crash or Ctrl-C
 leaves either the previous version or the new one, never half a file.
@@ -170,6 +174,12 @@ class RunDir:
                 _write_tables(f, "tables", result.tables)
                 if next_tables is not None:
                     _write_tables(f, "next_tables", next_tables)
+                if result.seeds:
+                    # one dataset per instance: h5read('trial_001.h5', '/seeds/joint[l_elbow_bend]')
+                    # creation order kept, so a resumed run reads them in the System's order
+                    g = f.create_group("seeds", track_order=True)
+                    for name, seed in result.seeds.items():
+                        g.create_dataset(name, data=np.int64(seed))
                 if block_state is not None:
                     bg = f.create_group("block_state")
                     for i, st in enumerate(block_state):
@@ -193,7 +203,8 @@ class RunDir:
 
     def read_trial(self, index: int) -> dict:
         """A trial file as plain data: result (TrialResult, derived signals
-        included), metric, next_tables, block_state, derived (name -> array), info, stop."""
+        included; ``result.seeds`` from ``/seeds``), metric, next_tables, block_state,
+        derived (name -> array), info, stop."""
         with h5py.File(self.trial_path(index), "r") as f:
             time_ = {k: f["time"][k][()] for k in f["time"]}
             signals, rec_of, members, units, derived = {}, {}, {}, {}, {}
@@ -215,9 +226,11 @@ class RunDir:
             if "block_state" in f:
                 state = [{k: _scalar(g[k][()]) for k in g}
                          for _, g in sorted(f["block_state"].items(), key=lambda kv: int(kv[0]))]
+            seeds = {k: int(f["seeds"][k][()]) for k in f["seeds"]} if "seeds" in f else {}
             metric = float(f.attrs["metric"])
             res = TrialResult(int(f.attrs["index"]), time_, signals, rec_of, members, units,
-                              tables, str(f.attrs["status"]), None, float(f.attrs["t_end"]))
+                              tables, str(f.attrs["status"]), None, float(f.attrs["t_end"]),
+                              seeds=seeds)
             res.extra["error_text"] = str(f.attrs["error"])
             res.derived = [k for k in derived if k in signals]
             info = json.loads(f.attrs.get("info", "{}"))

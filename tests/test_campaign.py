@@ -13,6 +13,7 @@ from orchestrator.registry import BlockOutput, register_block, register_stage
 from orchestrator.rundir import RunDir
 from orchestrator.trial import DerivedSignal
 from orchestrator.scenario import load_scenario
+from orchestrator.system import trial_seed
 
 DEMO = Path("scenarios/demo_joint.yaml").resolve()
 MOCK = "orchestrator.mock_units"
@@ -77,8 +78,12 @@ def make_command(ctx):
     return {"tables": {"cmd": np.full((int(n), 1), float(ctx.settings["level"]))}, "level": 1}
 
 
-def demo_copy(tmp_path, extra_block=None, max_trials=None):
+def demo_copy(tmp_path, extra_block=None, max_trials=None, noise=None, stop=None):
     text = DEMO.read_text().replace("file: demo/", f"file: {DEMO.parent}/demo/")
+    if noise:
+        text = text.replace("seed: 7\n", f"seed: 7\nnoise: {noise}\n")
+    if stop:
+        text = text.replace("stop: error-increased", f"stop: {stop}")
     if extra_block:
         text = text.replace("  blocks:\n", f"  blocks:\n    - block: {extra_block}\n")
     if max_trials:
@@ -165,6 +170,38 @@ def test_resume_after_an_interruption_gives_the_uninterrupted_result(tmp_path):
     # resuming a finished campaign runs nothing more
     again = run_campaign(demo_copy(tmp_path, "test_interrupt", 5), rd, resume=True)
     assert again.summary["trials"] == b["trials"]
+
+
+def test_per_trial_seeds_are_recorded_per_trial_and_survive_resume(tmp_path):
+    # the demo elbow with sensor noise drawn anew every trial: each trial's seed is
+    # in its summary.json entry and its HDF5 file, and --resume keeps them
+    def scen():
+        return demo_copy(tmp_path, "test_interrupt", 4, noise="per_trial", stop="max-trials")
+
+    INTERRUPT["at"] = None
+    run_campaign(scen(), RunDir(tmp_path / "full"))
+    expect = [{"joint": trial_seed(7, "joint", i)} for i in range(4)]
+    assert len({e["joint"] for e in expect}) == 4            # a new seed every trial
+    full = json.loads((tmp_path / "full/summary.json").read_text())
+    assert [t["seeds"] for t in full["trials"]] == expect
+    for i in range(4):                                       # readable without this package
+        with h5py.File(tmp_path / f"full/trials/trial_{i:03d}.h5") as f:
+            assert list(f["seeds"]) == ["joint"]
+            assert f["seeds/joint"][()] == expect[i]["joint"]
+    INTERRUPT["at"] = 2                  # trial 2 on disk, its blocks never ran
+    rd = RunDir(tmp_path / "cut")
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_campaign(scen(), rd)
+    finally:
+        INTERRUPT["at"] = None
+    assert rd.read_trial(2)["result"].seeds == expect[2]
+    resumed = run_campaign(scen(), rd, resume=True)
+    on_disk = json.loads((tmp_path / "cut/summary.json").read_text())
+    for s in (resumed.summary, on_disk):
+        assert [t["seeds"] for t in s["trials"]] == expect
+        assert [t["error"] for t in s["trials"]] == [t["error"] for t in full["trials"]]
+    assert [rd.read_trial(i)["result"].seeds for i in range(4)] == expect
 
 
 def test_a_failing_block_fails_the_campaign_and_keeps_the_trials(tmp_path):

@@ -106,3 +106,21 @@ def test_a_signal_put_straight_into_result_signals_is_written_as_derived(tmp_pat
     assert r2.derived == ["theta_err"] and "joint.theta" not in r2.derived
     with pytest.raises(ValueError, match="a recorded signal has that name"):
         r2.add_signal("joint.theta", np.zeros(300))
+
+
+def test_repeatable_noise_writes_no_seeds_and_seeds_round_trip_in_order(tmp_path, demo_run):
+    # the demo has no noise key: its FMU replays the same noise, nothing per trial to record
+    _, r, run = demo_run
+    assert all("seeds" not in t for t in r.summary["trials"])
+    with h5py.File(run / "trials/trial_000.h5") as f:
+        assert "seeds" not in f
+    res = RunDir(run).read_trial(0)["result"]
+    assert res.seeds == {}
+    # replicated instances keep the System's order (not HDF5's alphabetical one)
+    seeds = {"joint[r_elbow]": 2 ** 31 - 1, "joint[l_elbow]": 5, "joint[head_nod]": 123456789}
+    res.seeds = dict(seeds)
+    rd = RunDir(tmp_path / "copy").create()
+    rd.write_trial(res, 1.0)
+    back = rd.read_trial(0)["result"].seeds
+    assert back == seeds and list(back) == list(seeds)
+    assert all(type(v) is int for v in back.values())
