@@ -8,7 +8,7 @@ import numpy as np
 
 from orchestrator.registry import register_stage
 from orchestrator.rundir import write_json
-from orchestrator.studies.common import stage_settings, stage_summary
+from orchestrator.studies.common import stage_settings, stage_summary, write_manifest
 from orchestrator.studies.humanoid.figures import (figure_gamma_sweep, figure_identification,
                                                   figure_joint_rms, figure_joints,
                                                   figure_learning_curves)
@@ -30,10 +30,12 @@ def report_stage(ctx) -> dict:
     ``noise_floor`` (optional stages), ``fig7_joints`` (an elbow, a shoulder, the head), ``fig7_window``
     ([t0, t1] s of the zoomed Fig. 7). Adds ``humanoid`` results (see
     :func:`campaign_results`) to each campaign's summary.json, writes
-    ``plots/*.png`` and ``report.md`` in its run directory and copies the
-    report to the study directory.
+    ``plots/*.png``, ``report.md`` and ``manifest.json`` (scenario hash and
+    package versions; no FMUs, it runs none) in its run directory and copies
+    the report to the study directory.
     """
     s = stage_settings(ctx, _REPORT_KEYS)
+    write_manifest(ctx)                  # reads the other stages' directories: no FMUs
     study = ctx.rundir.path.parent
     plots = ctx.rundir.path / "plots"
     plots.mkdir(parents=True, exist_ok=True)
