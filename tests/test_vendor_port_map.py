@@ -4,7 +4,7 @@ import math
 import pytest
 
 from orchestrator.vendor.port_map import PortMapError, PortMapping, parse_port_map
-from orchestrator.vendor.si_units import UnitError, parse_unit
+from fmus.si_units import UnitError, base_unit, parse_unit
 
 
 @pytest.mark.parametrize("unit, factor, si", [
@@ -62,3 +62,19 @@ def test_transmission_scale_unit_gives_port_unit():
 def test_bad_port_map_entries_name_the_key(node, match):
     with pytest.raises(PortMapError, match=match):
         parse_port_map(node, "w")
+
+
+def test_fmi_base_units_and_port_units_read_the_one_table():
+    # the radian is a dimension in both views: an explicit <BaseUnit rad=..> exponent,
+    # and a port check that tells rad/s from 1/s
+    assert base_unit("N.m/rad") == {"kg": 1, "m": 2, "s": -2, "rad": -1}
+    assert base_unit("rad/s") == {"s": -1, "rad": 1}
+    assert not parse_unit("rad/s").compatible(parse_unit("1/s"))
+    # a vendor port may be in deg or bar; a C variable table (SI inside) may not
+    assert parse_unit("deg/s").dims == parse_unit("rad/s").dims
+    with pytest.raises(UnitError, match=r"'deg/s' is not coherent SI \(1 deg/s = 0\.01745.* rad/s\).*use 'rad/s'"):
+        base_unit("deg/s")
+    with pytest.raises(UnitError, match=r"'degC' is not coherent SI.*273\.15\) K.*use 'K'"):
+        base_unit("degC")
+    with pytest.raises(UnitError, match=r"'bar' is not coherent SI \(1 bar = 100000\.0 Pa\)"):
+        base_unit("bar")
