@@ -412,7 +412,7 @@ def _role_ports(scen: Scenario, unit: str, ifaces: dict[str, UnitInterface]
     end of its connections has (None where nothing says: a source, a constant,
     a recorder, a connection with a gain or ``unit_check: false``, a unit
     string the vendor unit table does not read)."""
-    from .vendor.si_units import UnitError as SiUnitError, parse_unit
+    from fmus.si_units import UnitError as SiUnitError, parse_unit
 
     def si(iface, group, port):
         ps = getattr(iface, group).get(port) if iface is not None else None
