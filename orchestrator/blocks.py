@@ -1,10 +1,15 @@
 """Built-in between-trial blocks (registered in :mod:`orchestrator.registry`).
 
 ``p_type_ilc``: the P-type update of seed 000 section IV-A on a command
-source, through :func:`controllers.ilc.ptype_update`, metric eq. (3)
-(:func:`controllers.ilc.error_metric`). Study modules register their own.
+source (:class:`PTypeLaw`, :func:`controllers.ilc.ptype_update`), metric
+eq. (3) (:func:`controllers.ilc.error_metric`). It is the one P-type ILC
+block: a study that needs other command limits or more per-trial info
+subclasses :class:`PTypeIlc` (``humanoid_ilc`` does) instead of writing the
+update again.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -12,15 +17,58 @@ from .registry import BlockOutput, register_block
 from .scenario import parse_endpoint
 
 
-def _source_port(ctx, text: str, what: str):
-    ep = parse_endpoint(text)
-    if ep is None or ep.unit not in ctx.scenario.sources:
-        raise ValueError(f"{what}: '{text}' is not 'source.port' (sources: "
-                         f"{', '.join(ctx.scenario.sources) or 'none'})")
-    cols = [i for i, (p, _) in enumerate(ctx.system.source_columns(ep.unit)) if p == ep.port]
-    if not cols:
-        raise ValueError(f"{what}: source '{ep.unit}' has no port '{ep.port}'")
-    return ep.unit, cols
+@dataclass(frozen=True)
+class PTypeLaw:
+    """``theta_c(i+1)(j) = theta_c(i)(j) + gamma F[e(i)](j + lead)``, then the command limits.
+
+    Parameters
+    ----------
+    gamma : float
+        Learning gain, 1 (0.5 in the paper).
+    fs : float
+        Command rate, Hz.
+    cutoff_hz : float or None
+        Cutoff of the zero-phase Butterworth error filter ``F``, Hz (None: no filter).
+    order : int
+        Order of one filter pass.
+    lead : int
+        Error time shift, samples (0 in the paper).
+    limits : controllers.ilc.CommandLimits or None
+        Command range (rad, m) and rate (rad/s, m/s) limits; None: none.
+
+    Notes
+    -----
+    Seed 000, section IV-A; :func:`controllers.ilc.ptype_update` does the work.
+
+    Examples
+    --------
+    >>> law = PTypeLaw.from_settings({"gamma": 0.5}, fs=120.0)
+    >>> float(law.update(np.zeros((4, 1)), np.full((4, 1), 0.2)).command[0, 0])
+    0.1
+    """
+
+    gamma: float
+    fs: float
+    cutoff_hz: float | None = None
+    order: int = 2
+    lead: int = 0
+    limits: object = None
+
+    @classmethod
+    def from_settings(cls, s: dict, fs: float, limits=None) -> "PTypeLaw":
+        """The law from a block's or stage's ``gamma``, ``cutoff_hz`` (None),
+        ``order`` (2) and ``lead`` (0); ``fs`` in Hz."""
+        cutoff = s.get("cutoff_hz")
+        return cls(gamma=float(s["gamma"]), fs=float(fs),
+                   cutoff_hz=None if cutoff is None else float(cutoff),
+                   order=int(s.get("order", 2)), lead=int(s.get("lead", 0)), limits=limits)
+
+    def update(self, command: np.ndarray, error: np.ndarray):
+        """One update: a :class:`controllers.ilc.PTypeUpdate` (next command, clip counts)."""
+        from controllers.ilc import ptype_update
+        return ptype_update(command, error, gamma=self.gamma, fs=self.fs,
+                            cutoff_hz=self.cutoff_hz, order=self.order, lead=self.lead,
+                            limits=self.limits)
 
 
 @register_block("p_type_ilc")
@@ -48,31 +96,49 @@ class PTypeIlc:
         Command range, rad: a number or a column of the set's table.
     rate_limit : float or str
         Command rate limit, rad/s: a number or a column.
+
+    Notes
+    -----
+    A subclass sets ``name``, ``defaults`` (setting defaults), and may
+    override :meth:`_limits`, :meth:`_columns`, :meth:`_check_reference` and
+    :meth:`_info`; the update itself stays here.
     """
 
+    name = "p_type_ilc"
+    defaults: dict = {}
     settings_keys = {k: "" for k in ("command", "reference", "measured", "gamma", "cutoff_hz",
                                      "order", "lead", "lower", "upper", "rate_limit")}
     required_settings = ("command", "reference", "measured", "gamma")
 
     def __init__(self, settings: dict, context):
-        s = dict(settings)
-        for k in ("command", "reference", "measured", "gamma"):
+        s = {**self.defaults, **(settings or {})}
+        for k in self.required_settings:
             if k not in s:
-                raise ValueError(f"p_type_ilc: missing setting '{k}'")
+                raise ValueError(f"{self.name}: missing setting '{k}'")
         self.ctx = context
-        self.src, self.cols = _source_port(context, s["command"], "p_type_ilc.command")
-        self.ref_src, self.ref_cols = _source_port(context, s["reference"], "p_type_ilc.reference")
+        self.src, self.cols = self._columns(s, "command")
+        self.ref_src, self.ref_cols = self._columns(s, "reference")
         self.measured = s["measured"]
-        self.gamma = float(s["gamma"])
-        self.cutoff = s.get("cutoff_hz")
-        self.order = int(s.get("order", 2))
-        self.lead = int(s.get("lead", 0))
         self.fs = context.source_rate(self.src)
         if context.source_rate(self.ref_src) != self.fs:
-            raise ValueError("p_type_ilc: reference and command sources must have the same rate")
-        self.limits = self._limits(s)
+            raise ValueError(f"{self.name}: reference and command sources must have the same rate")
+        self.law = PTypeLaw.from_settings(s, self.fs, self._limits(s))
 
-    def _limits(self, s):
+    def _columns(self, s: dict, key: str) -> tuple[str, list[int]]:
+        """Source and table columns of the ``source.port`` setting ``key``."""
+        what = f"{self.name}.{key}"
+        ep = parse_endpoint(s[key])
+        if ep is None or ep.unit not in self.ctx.scenario.sources:
+            raise ValueError(f"{what}: '{s[key]}' is not 'source.port' (sources: "
+                             f"{', '.join(self.ctx.scenario.sources) or 'none'})")
+        cols = [i for i, (p, _) in enumerate(self.ctx.system.source_columns(ep.unit))
+                if p == ep.port]
+        if not cols:
+            raise ValueError(f"{what}: source '{ep.unit}' has no port '{ep.port}'")
+        return ep.unit, cols
+
+    def _limits(self, s: dict):
+        """Command limits from ``lower``, ``upper``, ``rate_limit`` (numbers or set columns)."""
         if not any(k in s for k in ("lower", "upper", "rate_limit")):
             return None
         from controllers.ilc import CommandLimits
@@ -84,28 +150,34 @@ class PTypeIlc:
             v = s.get(key, default)
             if isinstance(v, str):
                 if table is None or v not in table:
-                    raise ValueError(f"p_type_ilc.{key}: no column '{v}' in the set table")
+                    raise ValueError(f"{self.name}.{key}: no column '{v}' in the set table")
                 return np.array([float(x) for x in table[v]])
             return np.full(n, float(v))
         return CommandLimits(vec("lower", -np.inf), vec("upper", np.inf), vec("rate_limit", np.inf))
 
+    def _check_reference(self, ref: np.ndarray) -> None:
+        """Reject an unusable reference (here: nothing to check)."""
+
+    def _info(self, err: np.ndarray, up) -> dict:
+        """Per-trial info for summary.json: the number of clipped samples."""
+        return {"clipped": int(up.n_clipped)}
+
     def update(self, result, state) -> BlockOutput:
-        from controllers.ilc import error_metric, ptype_update
+        from controllers.ilc import error_metric
         cmd = result.tables[self.src][:, self.cols]
         ref = result.tables[self.ref_src][:, self.ref_cols]
         if self.measured not in result.signals:
-            raise ValueError(f"p_type_ilc.measured: '{self.measured}' is not recorded "
+            raise ValueError(f"{self.name}.measured: '{self.measured}' is not recorded "
                              f"(recorded: {', '.join(result.signals)})")
         meas = result.signals[self.measured]
         meas = meas[:, None] if meas.ndim == 1 else meas
         if meas.shape != cmd.shape:
-            raise ValueError(f"p_type_ilc: measured '{self.measured}' has shape {meas.shape}, "
+            raise ValueError(f"{self.name}: measured '{self.measured}' has shape {meas.shape}, "
                              f"the command {cmd.shape}: record it at the command's rate")
+        self._check_reference(ref)
         err = ref - meas
-        metric = error_metric(err)
-        up = ptype_update(cmd, err, gamma=self.gamma, fs=self.fs, cutoff_hz=self.cutoff,
-                          order=self.order, lead=self.lead, limits=self.limits)
-        table = result.tables[self.src].copy()
+        up = self.law.update(cmd, err)
+        table = np.array(result.tables[self.src], float)
         table[:, self.cols] = up.command
-        return BlockOutput(tables={self.src: table}, metric=metric,
-                           info={"clipped": int(up.n_clipped)})
+        return BlockOutput(tables={self.src: table}, metric=error_metric(err),
+                           info=self._info(err, up))

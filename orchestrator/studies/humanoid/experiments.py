@@ -9,9 +9,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from orchestrator.blocks import PTypeLaw
 from orchestrator.registry import register_stage
 from orchestrator.studies.common import run_checked, stage_settings, stage_summary, write_manifest
-from orchestrator.studies.humanoid.ilc_block import IlcLaw
+from orchestrator.studies.humanoid.ilc_block import humanoid_law
 from orchestrator.studies.humanoid.joints import SET, robot_of
 from orchestrator.studies.humanoid.tables import measured, source_port, source_table
 
@@ -31,7 +32,7 @@ class ManualStartIlc:
     robot: object
     ref: np.ndarray
     manual: np.ndarray
-    law: IlcLaw
+    law: PTypeLaw
 
     @classmethod
     def from_settings(cls, ctx, s: dict, gamma: float = 0.5) -> "ManualStartIlc":
@@ -48,8 +49,8 @@ class ManualStartIlc:
         fs = float(ctx.scenario.sources[csrc].rate)
         return cls(source=csrc, port=cport, signal=s.get("measured", "joint.theta"), robot=robot,
                    ref=np.asarray(ref_out["pos"])[:, idx], manual=manual,
-                   law=IlcLaw.from_settings(s, robot, fs, gamma=gamma,
-                                            cutoff_hz=s.get("cutoff_hz", 2.0)))
+                   law=humanoid_law(s, robot, fs, gamma=gamma,
+                                    cutoff_hz=s.get("cutoff_hz", 2.0)))
 
     def run(self, ctx, system, index: int, command: np.ndarray, what: str, scenario=None):
         """Play ``command`` as trial ``index``; the error ``theta_d - theta`` (rad, m)."""
