@@ -152,3 +152,16 @@ def test_unknown_stage_setting_is_named_with_the_closest_key(tmp_path):
     status, message = run_study(load_scenario(path), tmp_path / "out")
     assert status == "failed"
     assert "speed_fration" in message and "did you mean 'speed_fraction'" in message
+
+
+def test_fmu_hashes_ignore_stages_without_fmus(tmp_path):
+    """A report stage's manifest lists no FMUs; it must not count as an FMU change."""
+    import json
+
+    from orchestrator.studies.humanoid.results import fmu_hashes
+    for stage, fmus in (("a", {"joint": {"sha256": "ab" * 32}}), ("b", {"joint": {"sha256": "ab" * 32}}),
+                        ("report", {})):
+        (tmp_path / stage).mkdir()
+        (tmp_path / stage / "manifest.json").write_text(json.dumps({"fmus": fmus}))
+    hashes = fmu_hashes(tmp_path)
+    assert set(hashes) == {"a", "b"} and len(set(hashes.values())) == 1

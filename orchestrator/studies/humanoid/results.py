@@ -79,11 +79,15 @@ def read_theta(run_dir: Path, index: int, signal: str = "joint.theta"):
 
 
 def fmu_hashes(study: Path) -> dict:
-    """Stage -> the first 12 hex digits of each FMU's sha256 (from the manifests)."""
+    """Stage -> the first 12 hex digits of each FMU's sha256 (from the manifests).
+
+    Stages that ran no FMU (the report) have no entry: they cannot disagree.
+    """
     out = {}
     for d in sorted(p for p in study.iterdir() if (p / "manifest.json").is_file()):
         fmus = json.loads((d / "manifest.json").read_text()).get("fmus", {})
-        out[d.name] = " ".join(f"{u}={v['sha256'][:12]}" for u, v in sorted(fmus.items()))
+        if fmus:
+            out[d.name] = " ".join(f"{u}={v['sha256'][:12]}" for u, v in sorted(fmus.items()))
     return out
 
 
