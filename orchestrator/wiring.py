@@ -511,6 +511,19 @@ def _ports_text(iface: UnitInterface, group: str) -> str:
     return valid_list(getattr(iface, group))
 
 
+
+def _type_mismatch(ep, type_name: str) -> str:
+    return f"type mismatch: '{ep}' is {type_name}; only Real/Float64 ports can be connected"
+
+
+def _member_problem(ep, members, set_name: str | None = None) -> str | None:
+    """The message for an endpoint naming a member its unit does not have, else None."""
+    if ep.member is None or (members is not None and ep.member in members):
+        return None
+    where = f" (set {set_name})" if set_name else ""
+    return (f"'{ep.member}' is not a member of {ep.unit}"
+            + (f"{where}{closest(ep.member, members)}" if members else " (not replicated)"))
+
 def _resolve_connection(scen, c: ConnectionSpec, insts, ifaces, layouts, probs) -> list[Link]:
     line, key = c.loc.line, c.key
     # destination
@@ -524,8 +537,7 @@ def _resolve_connection(scen, c: ConnectionSpec, insts, ifaces, layouts, probs) 
         return []
     dspec, difa = scen.units[dst.unit], ifaces[dst.unit]
     if dst.port in difa.non_real:
-        probs.add(line, key, f"type mismatch: '{dst}' is {difa.non_real[dst.port].type}; only "
-                             f"Real/Float64 ports can be connected")
+        probs.add(line, key, _type_mismatch(dst, difa.non_real[dst.port].type))
         return []
     if dst.port not in difa.inputs:
         if dst.port in difa.outputs:
@@ -539,10 +551,9 @@ def _resolve_connection(scen, c: ConnectionSpec, insts, ifaces, layouts, probs) 
                                  f"inputs: {_ports_text(difa, 'inputs')}){closest(dst.port, difa.inputs)}")
         return []
     dmembers = scen.members(dspec.for_each)
-    if dst.member is not None and (dmembers is None or dst.member not in dmembers):
-        probs.add(line, key, f"'{dst.member}' is not a member of {dst.unit}"
-                  + (f" (set {dspec.for_each}){closest(dst.member, dmembers)}" if dmembers
-                     else " (not replicated)"))
+    bad = _member_problem(dst, dmembers, dspec.for_each)
+    if bad:
+        probs.add(line, key, bad)
         return []
     # source side
     src = c.src
@@ -557,8 +568,7 @@ def _resolve_connection(scen, c: ConnectionSpec, insts, ifaces, layouts, probs) 
     elif src.unit in scen.units:
         sspec, sifa = scen.units[src.unit], ifaces[src.unit]
         if src.port in sifa.non_real:
-            probs.add(line, key, f"type mismatch: '{src}' is {sifa.non_real[src.port].type}; only "
-                                 f"Real/Float64 ports can be connected")
+            probs.add(line, key, _type_mismatch(src, sifa.non_real[src.port].type))
             return []
         if src.port not in sifa.outputs:
             if src.port in sifa.inputs:
@@ -576,17 +586,16 @@ def _resolve_connection(scen, c: ConnectionSpec, insts, ifaces, layouts, probs) 
         probs.add(line, key, f"no unit or source '{src.unit}' (valid: {valid_list(names)})"
                              f"{closest(src.unit, names)}")
         return []
-    if src.member is not None and (smembers is None or src.member not in smembers):
-        probs.add(line, key, f"'{src.member}' is not a member of {src.unit}"
-                  + (f"{closest(src.member, smembers)}" if smembers else " (not replicated)"))
+    bad = _member_problem(src, smembers)
+    if bad:
+        probs.add(line, key, bad)
         return []
     # types and units
     sp = sunit_ports.outputs[src.port] if sunit_ports else None
     dp = difa.inputs[dst.port]
     for p, ep in ((sp, src), (dp, dst)):
         if p is not None and p.type not in ("Real", "Float64", "Float32"):
-            probs.add(line, key, f"type mismatch: '{ep}' is {p.type}; only Real/Float64 ports "
-                                 f"can be connected")
+            probs.add(line, key, _type_mismatch(ep, p.type))
             return []
     if sp is not None and c.unit_check and c.gain == 1.0 and _unit_differs(sp.unit, dp.unit):
         probs.add(line, key, f"unit mismatch: '{src}' is in {sp.unit}, '{dst}' in {dp.unit} "
@@ -669,9 +678,9 @@ def _resolve_record(scen, ep: Endpoint, insts, ifaces, layouts, probs, loc, rnam
     members = scen.members(spec.for_each)
     unit = iface.outputs[ep.port].unit
     if ep.member is not None:
-        if members is None or ep.member not in members:
-            probs.add(loc.line, key, f"'{ep.member}' is not a member of {ep.unit}"
-                      + (closest(ep.member, members) if members else " (not replicated)"))
+        bad = _member_problem(ep, members)
+        if bad:
+            probs.add(loc.line, key, bad)
             return None
         return RecordedSignal(str(ep), [("unit", f"{ep.unit}[{ep.member}]", ep.port, -1)], None, unit)
     if members is None:
