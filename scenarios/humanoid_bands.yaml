@@ -11,10 +11,10 @@
 #              is that file's, kept equal by tests/test_humanoid_bands.py)
 #   realistic  realistic_nominal ... realistic_report: the same stages with the effects
 #              of humanoid_study_realistic.yaml merged in (`overrides: *effects`): start at
-#              rest (settle_s), the shared supply unit, the latched command bus. Nothing
-#              else differs (tests/test_humanoid_bands.py compares the merged stages with
-#              humanoid_study_realistic.yaml), but for the oil temperature, which joined
-#              that study after these bands were first measured: it is not in them.
+#              rest (settle_s, which the ideal study has too), the shared supply unit, the
+#              latched command bus and the oil temperature over the working day (humanoid_oil
+#              block). Nothing else differs (tests/test_humanoid_bands.py compares the merged
+#              stages with humanoid_study_realistic.yaml).
 # The choreography (manual command) and the identification excitation are the same in
 # every variant (their own fixed seeds); the campaigns of a variant share its seed.
 # The gamma sweep, noise floor and decoupling stages of the studies are left out (not
@@ -24,6 +24,7 @@ description: seed 000 worn-robot campaigns, ideal and realistic robot, over 20 n
 seed: 0
 noise: per_trial      # sensor noise differs from trial to trial, as on the robot (the stop rule sees it)
 duration_s: 30
+settle_s: 1           # trials start at rest, as humanoid_study.yaml (issue 10 item 1)
 
 sets:
   joints:
@@ -98,7 +99,7 @@ campaign:                                    # the ILC of sec. IV-A, used by bot
   stop: error-increased                      # first rise of eq. (3); the best trial is kept
   blocks:
     - block: humanoid_ilc
-      settings:
+      settings: &ilc_settings
         command: command.theta_c
         reference: reference.theta_d
         measured: joint.theta
@@ -195,6 +196,16 @@ stages:
           rate: 1000                         # apart (quartz tolerance) -> rare dropped frames
           for_each: joints
           parameters: {frames: 1, drift_ppm: 50}
+      sources: &oil_sources
+        oil:                                 # oil temperature above 40 C, K, one value per trial,
+          rate: 120                          # written by the humanoid_oil block; 0 = 40 C elsewhere
+          ports: {dT_oil: dT_oil}
+      campaign: &oil_campaign                # the same ILC, and the oil heating trial by trial
+        blocks:
+          - block: humanoid_ilc
+            settings: *ilc_settings
+          - block: humanoid_oil              # plants/humanoid/oil.py, README effects table
+            settings: {T_start_C: 20, T_ambient_C: 20, pause_s: 30, rest_s: 1}
       connections: &bus_connections          # the one-frame delay is the bus unit's now
         - command.theta_c -> link.theta_c_in
         - link.theta_c -> valve.theta_c
@@ -204,10 +215,14 @@ stages:
         - supply.p_supply -> joint.p_supply  # the same manifold pressure for every joint
         - supply.p_tank -> joint.p_tank
         - joint.q_supply -> supply.q_load_*  # fan-in: joint i -> q_load_0i, summed by the supply
+        - oil.dT_oil -> joint.dT_oil         # viscosity (leakage, laminar orifice), bulk modulus
       record: &supply_record
         supply:                              # the supply under the choreography (sag)
           rate: 1000
           signals: [supply.p_supply, supply.q_total, supply.q_pump, supply.v_oil]
+        oil:                                 # the heat the joints throttle (humanoid_oil block)
+          rate: 10
+          signals: [joint.E_hyd]
     settings: *reference_settings
   - name: realistic_identification
     kind: humanoid_identification
@@ -218,6 +233,8 @@ stages:
         joint: *supplied_joint
         link: *bus_link
         valve: {parameters: {K_theta: *worn_K_theta}}
+      sources: *oil_sources
+      campaign: *oil_campaign
       connections: *bus_connections
       record: *supply_record
     settings: *identification_settings

@@ -20,6 +20,8 @@ description: seed 000 end to end - nominal run, reference, identification, two I
 seed: 0
 noise: per_trial      # sensor noise differs from trial to trial, as on the robot (the stop rule sees it)
 duration_s: 30
+settle_s: 1           # trials start at rest: 1 s under the first command before t = 0, not scored
+                      # (issue 10 item 1; plants/humanoid/README.md, effects table)
 
 sets:
   joints:

@@ -48,22 +48,6 @@ def _stages(path: Path) -> tuple[dict, dict]:
     return out, entries
 
 
-def without_oil(doc: dict) -> dict:
-    """A stage's merged scenario without the oil-temperature effect: its source, the
-    connection to the joints, its recorder and the humanoid_oil block (all or none)."""
-    if "oil" not in (doc.get("sources") or {}):
-        assert "oil" not in (doc.get("record") or {}), doc
-        return doc
-    del doc["sources"]["oil"], doc["record"]["oil"]
-    doc["connections"].remove("oil.dT_oil -> joint.dT_oil")
-    if doc.get("campaign"):
-        blocks = doc["campaign"]["blocks"]
-        oil = [b for b in blocks if b.get("block") == "humanoid_oil"]
-        assert len(oil) == 1, blocks
-        blocks.remove(oil[0])
-    return doc
-
-
 def test_ideal_stages_are_the_ideal_studys_and_realistic_ones_the_realistic_studys():
     """Every stage of humanoid_bands.yaml, its overrides merged as the loader merges them
     (``merge_nodes``), equals the same stage of the study it comes from, scenario and
@@ -72,10 +56,6 @@ def test_ideal_stages_are_the_ideal_studys_and_realistic_ones_the_realistic_stud
     mine, my_entries = _stages(SCEN / "humanoid_bands.yaml")
     ideal, ideal_entries = _stages(SCEN / "humanoid_study.yaml")
     real, real_entries = _stages(SCEN / "humanoid_study_realistic.yaml")
-    # the bands were measured before the oil temperature (issue 10 item 3) joined the
-    # realistic study: its realistic robot is that study's without it, nothing else
-    for doc in real.values():
-        without_oil(doc)
     to_study = {"realistic_from_manual": "wear_from_manual",
                 "realistic_from_model": "wear_from_model"}
 
@@ -113,9 +93,12 @@ def test_ideal_stages_are_the_ideal_studys_and_realistic_ones_the_realistic_stud
     assert checked == 13                      # 7 ideal stages (one shared) + 6 realistic
     # and the robots really differ: the realistic campaigns have the three effects
     camp = mine["realistic_from_manual"]
-    assert camp["settle_s"] == 1 and "supply" in camp["units"] and "link" in camp["units"]
-    assert "settle_s" not in mine["wear_from_manual"]
-    assert set(mine["wear_from_manual"]["units"]) == {"joint", "valve"}
+    assert "supply" in camp["units"] and "link" in camp["units"] and "oil" in camp["sources"]
+    assert [b["block"] for b in camp["campaign"]["blocks"]] == ["humanoid_ilc", "humanoid_oil"]
+    ideal_camp = mine["wear_from_manual"]
+    assert set(ideal_camp["units"]) == {"joint", "valve"} and "oil" not in ideal_camp["sources"]
+    assert [b["block"] for b in ideal_camp["campaign"]["blocks"]] == ["humanoid_ilc"]
+    assert camp["settle_s"] == ideal_camp["settle_s"] == 1     # both robots start at rest
 
 
 # ---------------------------------------------------------------------------------------

@@ -27,19 +27,13 @@ JOINTS = ["l_index", "l_elbow_bend", "head_nod"]   # a finger (the sag), an arm,
 DURATION = 6.0                                      # s
 TRIALS = 3
 
-_IDEAL = ("the ideal study keeps the original start from theta0 so that its results stay "
-          "the bit-identical baseline of the effects table and of the 20-seed bands; adding "
-          "settle_s: 1 there moves them to the '+ start at rest' column "
-          "(plants/humanoid/README.md) and is the lead's call")
 SCENARIOS = [
     pytest.param("humanoid_wear.yaml", id="wear"),
     pytest.param("humanoid_from_model.yaml", id="from_model"),
     pytest.param("humanoid_study_realistic.yaml", id="study_realistic"),
     pytest.param("humanoid_compare_laws.yaml", id="compare_laws"),
-    pytest.param("humanoid_study.yaml", id="study_ideal",
-                 marks=pytest.mark.xfail(strict=True, reason=_IDEAL)),
-    pytest.param("humanoid_wear_montecarlo.yaml", id="wear_montecarlo",
-                 marks=pytest.mark.xfail(strict=True, reason=_IDEAL)),
+    pytest.param("humanoid_study.yaml", id="study_ideal"),
+    pytest.param("humanoid_wear_montecarlo.yaml", id="wear_montecarlo"),   # base: humanoid_wear
     # humanoid_wear_vendor_joint.yaml is humanoid_wear.yaml with one vendor FMU
     # built by pythonfmu3 (tests/test_members.py runs it); it has settle_s: 1 too
 ]
@@ -49,7 +43,10 @@ def _rest_take(tmp_path, name):
     """The scenario cut to JOINTS and DURATION, worn (K_theta / 4 where degradable,
     as every shipped campaign), no stages or sweep, TRIALS trials."""
     from orchestrator.checks.validate import load_scenario
-    doc = yaml.safe_load((REPO / "scenarios" / name).read_text())
+    from orchestrator.scenario.load import compose_file
+    from orchestrator.scenario.spec import plain
+    root, _, _ = compose_file(REPO / "scenarios" / name)    # merged over its base: file
+    doc = plain(root)
     doc.update(name=f"start_{Path(name).stem}", duration_s=DURATION)
     doc["sets"]["joints"].update(table=str(REPO / "plants" / "humanoid" / "joints.csv"),
                                  members=JOINTS)
