@@ -316,3 +316,17 @@ def test_real_sweep_report_has_both_robots_beside_the_paper(tiny_sweep):
     for fig in ("plots/bands.png", "plots/bands_learning.png"):
         assert f"]({fig})" in text
         assert (tiny_sweep / fig).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_bands_name_what_each_robot_switches_on(tiny_sweep):
+    """The robots line of bands.md comes from the scenario: both robots start at rest,
+    only the realistic one has the supply, the bus timing and the oil temperature."""
+    models = json.loads((tiny_sweep / "bands.json").read_text())["robot_models"]
+    assert models["ideal"].startswith("**ideal** (constant 600 psi supply, no other effect)")
+    for robot in ("ideal", "realistic"):
+        assert "Trials start at rest (1 s settle phase" in models[robot], models[robot]
+    for effect in ("bus timing:", "supply: shared HydraulicSupply", "oil temperature: from a "
+                   "cold start at 20 C"):
+        assert effect in models["realistic"] and effect not in models["ideal"], effect
+    text = (tiny_sweep / "bands.md").read_text()
+    assert f"ideal robot: {models['ideal']}; realistic robot: {models['realistic']}" in text

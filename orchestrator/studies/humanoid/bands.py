@@ -298,7 +298,30 @@ def compute_bands(sweep_dirs) -> dict:
         rdoc["curves"] = {camp: _curve_band([n[robot]["curves"][camp] for _, n in per])
                           for camp in CAMPAIGNS}
         doc["robots"][robot] = rdoc
+    doc["robot_models"] = robot_models(info, robots)
     return doc
+
+
+def robot_models(info: dict, robots: dict) -> dict:
+    """robot -> what its report stage switches on (:func:`.report.robot_model_text`), read
+    from the first sweep's scenario file (a variant changes only its seed); {} if it
+    cannot be read."""
+    from orchestrator.scenario.load import read_scenario
+    from orchestrator.scenario.types import ScenarioError
+    from orchestrator.studies.humanoid.report import robot_model_text
+    from orchestrator.studies.humanoid.report_stage import realistic_effects
+    try:
+        first = next(iter(info["sweeps"].values()))
+        scen = read_scenario(first["scenario_file"])
+    except (OSError, StopIteration, KeyError, ScenarioError):  # a moved or broken file
+        return {}
+    stages = {st.name: st for st in scen.stages}
+    return {r: robot_model_text(realistic_effects(stages[st["report"]].scenario or scen))
+            for r, st in robots.items() if st.get("report") in stages}
+    for line in text.splitlines():
+        if line.startswith("Robot model: "):
+            return line.removeprefix("Robot model: ").split(". Effects, magnitudes")[0]
+    return None
 
 
 def _entry(vals) -> dict:
@@ -350,11 +373,9 @@ def bands_markdown(doc: dict, figures: list[Path], out: Path) -> str:
     if doc["not_done"]:
         lines += [f"Not finished and left out: {len(doc['not_done'])} variant(s) ("
                   + ", ".join(f"{k}: {v}" for k, v in sorted(doc["not_done"].items())) + ").", ""]
-    lines += ["Robots: **ideal** = humanoid_study.yaml's plants (constant 600 psi supply, trials "
-              "start from the FMUs' initial state, the compiled one-frame command delay); "
-              "**realistic** = the same stages with humanoid_study_realistic.yaml's effects "
-              "(1 s settle phase before t = 0, the shared HydraulicSupply unit, the latched "
-              "120 Hz command bus with a phase new every trial and 50 ppm clock drift). "
+    lines += ["Robots (as the sweep's scenario file switches them): "
+              + "; ".join(f"{r} robot: {doc['robot_models'][r]}" for r in robots
+                          if doc.get("robot_models", {}).get(r)) + ". "
               "Errors: eq. (3), the mean over the 37 joints of each joint's RMS tracking error "
               "as the paper defines it and the stop rule uses it (mrad; the two linear "
               "shoulders contribute mm read as numbers); the rotary and linear rows keep "

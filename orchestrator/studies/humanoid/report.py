@@ -17,6 +17,18 @@ def _fmt(v, unit="", scale=1.0, digits=3):
     return f"{v * scale:.{digits}g}{unit}"
 
 
+def robot_model_text(effects: dict) -> str:
+    """'ideal' or 'realistic' and its effects (:func:`.report_stage.realistic_effects`),
+    then how trials start: a settle phase is a correction any scenario may have, so it
+    does not make a robot realistic."""
+    effects = dict(effects)
+    start = effects.pop("start at rest", None)
+    kind = ("**realistic** - " + "; ".join(f"{k}: {v}" for k, v in effects.items())
+            if effects else "**ideal** (constant 600 psi supply, no other effect)")
+    return kind + ". Trials start " + (f"at rest ({start})" if start else
+                                       "from the FMUs' initial state (no settle phase)")
+
+
 def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dict | None,
                     stage_times: dict, figures: list, study: Path,
                     floor: dict | None = None, noise: str | None = None,
@@ -36,14 +48,11 @@ def report_markdown(results: dict, nominal: dict, ident: dict | None, sweep: dic
     nom = nominal.get("nominal_error")
     names = nominal.get("joints") or []
     lines = ["# Humanoid study (seed 000): simulated results beside the paper's", ""]
-    effects = extra.get("effects") or {}
-    lines += ["Robot model: " + ("**realistic** - " + "; ".join(f"{k}: {v}" for k, v in effects.items())
-                                 if effects else "**ideal** (constant 600 psi supply, trials start "
-                                 "from the FMUs' initial state, no other effect)")
+    lines += ["Robot model: " + robot_model_text(extra.get("effects") or {})
               + ". Effects, magnitudes and sources: plants/humanoid/README.md. Every number "
               "below is from one seed (scenario seed " + str(extra.get("seed", 0)) + "); the "
-              "sweep engine that gives 20-seed bands is being built in parallel, so there are no "
-              "bands yet.", ""]
+              "same numbers over 20 seeds, ideal beside realistic: scenarios/humanoid_bands.yaml "
+              "(README, 'headline numbers over 20 seeds').", ""]
     total = sum(stage_times.values())
     lines += ["Stages and wall time (s): " + ", ".join(f"{k} {v:.0f}" for k, v in
                                                         stage_times.items())
