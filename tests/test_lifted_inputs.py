@@ -150,3 +150,19 @@ def test_max_singular_value_switches_to_arpack_above_200_exactly():
     M = rng.standard_normal((201, 201))
     v0 = np.ones(201) / np.sqrt(201)
     assert max_singular_value(M) == float(svds(M, k=1, v0=v0, return_singular_vectors=False, tol=1e-10)[0])
+
+
+def test_a_qbar_zero_on_the_grid_gives_an_infinite_inverse_without_a_warning():
+    """Qbar = 1 - q^-1 (a difference, zero at DC) is exactly 0 at w = 0 (e^{-i0} = 1 exactly):
+    |Qbar|^-1 is inf there, by the module's choice silently (Fig. 19/23 plot it as an
+    unbounded curve); a RuntimeWarning would fail here. Elsewhere |Qbar| = 2 |sin(w/2)|
+    (written out), to 1e-12 relative (rounding of freqz near DC)."""
+    import warnings
+    G = control.tf([0.05], [1, -0.9], dt=DT)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fc = frequency_convergence(G, gamma=0.7, delta=3, b=np.array([1.0, -1.0]), a=np.array([1.0]),
+                                   fs=FS, n_points=65)
+    w = np.linspace(0, np.pi, 65)
+    assert fc.qbar_inverse[0] == np.inf and fc.q_magnitude[0] == 0.0
+    np.testing.assert_allclose(fc.qbar_inverse[1:], 1 / (2 * np.sin(w[1:] / 2)), rtol=1e-12)
