@@ -36,3 +36,16 @@ class Gauge(_Base):
 
     def exchange(self, t):
         self.sig[self.outs["y"]] = self.sig[self.ins["u"]]
+
+
+class Summer(_Base):
+    """Inputs ``q_0 .. q_{n-1}`` in ``unit`` (a fan-in destination), ``total`` their sum."""
+
+    def __init__(self, unit="m", n=3, **settings):
+        super().__init__(**settings)
+        self.inputs = {f"q_{i}": PortInfo(f"q_{i}", unit) for i in range(int(n))}
+        self.outputs = {"total": PortInfo("total", unit)}
+        self.feedthrough = {"total": set(self.inputs)}
+
+    def exchange(self, t):
+        self.sig[self.outs["total"]] = sum(self.sig[self.ins[p]] for p in self.inputs)

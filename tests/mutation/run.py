@@ -12,6 +12,20 @@ in ``tests/mutation/survivors.md`` with the reason.
     python tests/mutation/run.py rates si_units        # some
     python tests/mutation/run.py --list                # the module table
     python tests/mutation/run.py rates --show-survivors
+    python tests/mutation/run.py lifted --incremental  # re-test what edited tests affect
+    python tests/mutation/run.py sopdt --sample 150 --seed 1   # a seeded random sample
+
+``--incremental`` keeps the module's scratch copy from the last run and syncs the
+committed tree into it; mutmut (3.10) then re-tests the mutants of every function
+an edited test file covers (all of them, killed or not) and the survivors of
+functions a new test now covers, and keeps the other verdicts. The test-file list
+of a module must not change between the two runs (that is a config change, and
+mutmut starts over).
+
+``--sample N`` runs N mutants drawn at random (``random.Random(seed)``) from all
+of the module's mutants, and reports killed / N with a 95 % Wilson interval for
+the module's score; the rest stay unchecked. For modules whose full run does
+not fit the time there is.
 
 Results of the last run per module are kept in ``<scratch>/<module>/`` (the
 scratch root is ``$ILC_MUTATION_DIR`` or ``/tmp/ilc-cosim-mutation``).
@@ -20,7 +34,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
+import random
 import re
 import shutil
 import subprocess
@@ -37,7 +53,13 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "si_units": ("fmus/si_units.py", ["tests/test_si_units.py", "tests/test_si_unit_definitions.py",
                                       "tests/test_vendor_port_map.py"]),
     "port_map": ("orchestrator/units/port_map.py", ["tests/test_vendor_port_map.py"]),
-    "connections": ("orchestrator/checks/connections.py", ["tests/test_wiring.py", "tests/test_scenario_errors.py"]),
+    # Python units only: the bad scenarios with built-in or vendor FMUs (unit_mismatch,
+    # unknown_port, ...) would build FMUs in the scratch copy; their connection checks are
+    # covered by hand-made port specs in test_connection_checks.py
+    "connections": ("orchestrator/checks/connections.py", ["tests/test_connection_checks.py", "tests/test_wiring.py"] + [
+        f"tests/test_scenario_errors.py::test_bad_scenario_names_file_line_and_key[{name}]"
+        for name in ("causality_input_as_source", "causality_output_to_output", "member_mismatch",
+                     "record_unknown_signal")]),
     "ptype": ("controllers/ilc/ptype.py", ["tests/test_ilc.py"]),
     "ql": ("controllers/ilc/ql.py", ["tests/test_ilc.py", "tests/test_ql_oracles.py"]),
     "lifted": ("controllers/ilc/lifted.py", ["tests/test_lifted.py", "tests/test_lifted_inputs.py"]),
@@ -49,7 +71,8 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "kalman": ("controllers/estimators/kalman.py", ["tests/test_estimators.py", "tests/test_kalman_edges.py"]),
     "blackbox": ("controllers/identification/blackbox.py", ["tests/test_identification.py",
                                                           "tests/test_blackbox_edges.py"]),
-    "sopdt": ("controllers/identification/sopdt.py", ["tests/test_identification.py", "tests/test_sopdt_edges.py"]),
+    "sopdt": ("controllers/identification/sopdt.py", ["tests/test_identification.py", "tests/test_sopdt_edges.py",
+                                                      "tests/test_sopdt_fit.py"]),
 }
 
 
@@ -58,11 +81,17 @@ def tracked_files() -> list[str]:
     return out.stdout.split()
 
 
-def prepare(key: str) -> Path:
-    """A scratch copy of the committed tree with a [tool.mutmut] section for one module."""
+def prepare(key: str, incremental: bool = False) -> Path:
+    """A scratch copy of the committed tree with a [tool.mutmut] section for one module.
+
+    ``incremental``: keep mutmut's state (``mutants/``) of the last run, overwrite the
+    tracked files with today's."""
     src, tests = MODULES[key]
     work = SCRATCH / key
-    shutil.rmtree(work, ignore_errors=True)
+    if not incremental:
+        shutil.rmtree(work, ignore_errors=True)
+    elif not (work / "mutants").is_dir():
+        raise SystemExit(f"--incremental: no earlier run of {key} in {work}")
     for f in tracked_files():
         dst = work / f
         dst.parent.mkdir(parents=True, exist_ok=True)
@@ -79,6 +108,10 @@ def prepare(key: str) -> Path:
         f"also_copy = {json.dumps([d for d in top if d not in code_dirs] + ['pyproject.toml'])}",
         f"pytest_add_cli_args_test_selection = {json.dumps(selection)}",
         'pytest_add_cli_args = ["-p", "no:cacheprovider", "-q", "-x"]',
+        # mutmut's wall-clock limit is multiplier x (estimated test time + 1 s); its default 15
+        # timed out equivalent mutants on the shared machine at nice 15 (counted as kills):
+        # 100 leaves only real hangs
+        "timeout_multiplier = 100.0",
         "",
     ])
     with open(work / "pyproject.toml", "a") as fh:
@@ -86,20 +119,60 @@ def prepare(key: str) -> Path:
     return work
 
 
-def run(key: str, max_children: int) -> dict:
-    work = prepare(key)
+def _env() -> dict:
     env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", PYTHONHASHSEED="0",
                HYPOTHESIS_PROFILE="mutation")   # derandomized: the same examples for every mutant
     env.pop("CI", None)
+    return env
+
+
+def _mutmut(work: Path, args: list[str], log: str) -> subprocess.CompletedProcess:
+    proc = subprocess.run(["nice", "-n", "15", sys.executable, "-m", "mutmut", *args],
+                          cwd=work, env=_env(), capture_output=True, text=True)
+    with open(work / log, "a") as fh:
+        fh.write(f"$ mutmut {' '.join(args[:8])}{' ...' if len(args) > 8 else ''}\n{proc.stdout}{proc.stderr}\n")
+    return proc
+
+
+def run(key: str, max_children: int, incremental: bool = False, sample: int | None = None,
+        seed: int = 0) -> dict:
+    work = prepare(key, incremental)
     t0 = time.monotonic()
-    proc = subprocess.run(["nice", "-n", "15", sys.executable, "-m", "mutmut", "run",
-                           "--max-children", str(max_children)],
-                          cwd=work, env=env, capture_output=True, text=True)
-    (work / "mutmut-run.log").write_text(proc.stdout + proc.stderr)
+    log = "mutmut-run.log"
+    (work / log).write_text("")
+    chosen = None
+    if sample is not None:
+        # mutmut generates the mutants (and collects its test coverage) before it
+        # filters by name; a pattern that matches nothing stops it right there
+        _mutmut(work, ["run", "--max-children", str(max_children), "__no_such_mutant__"], log)
+        names = sorted(results(work)["status"])
+        if not names:
+            raise SystemExit(f"{key}: mutmut generated no mutants (see {work / log})")
+        chosen = sorted(random.Random(seed).sample(names, min(sample, len(names))))
+        (work / "sample.txt").write_text("\n".join(chosen) + "\n")
+        proc = _mutmut(work, ["run", "--max-children", str(max_children), *chosen], log)
+    else:
+        proc = _mutmut(work, ["run", "--max-children", str(max_children)], log)
     res = results(work)
+    if chosen is not None:
+        res["population"] = len(res["status"])
+        res["status"] = {k: v for k, v in res["status"].items() if k in set(chosen)}
+        res["counts"] = {}
+        for s in res["status"].values():
+            res["counts"][s] = res["counts"].get(s, 0) + 1
     res["wall_s"] = round(time.monotonic() - t0, 1)
     res["returncode"] = proc.returncode
     return res
+
+
+def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
+    """95 % Wilson score interval of a proportion k/n (for a sampled mutation score)."""
+    if n == 0:
+        return float("nan"), float("nan")
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return centre - half, centre + half
 
 
 def results(work: Path) -> dict:
@@ -123,6 +196,10 @@ def main(argv=None) -> int:
     ap.add_argument("--list", action="store_true", help="print the module table and exit")
     ap.add_argument("--show-survivors", action="store_true", help="print each surviving mutant's name")
     ap.add_argument("--max-children", type=int, default=1, help="parallel mutants (default 1: shared machine)")
+    ap.add_argument("--incremental", action="store_true",
+                    help="reuse the last run's scratch copy; mutmut re-tests what edited tests affect")
+    ap.add_argument("--sample", type=int, help="run only this many mutants, drawn at random (seeded)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of --sample (default 0)")
     a = ap.parse_args(argv)
     if a.list:
         for k, (src, tests) in MODULES.items():
@@ -134,7 +211,7 @@ def main(argv=None) -> int:
         return 2
     rows = []
     for key in a.modules or list(MODULES):
-        r = run(key, a.max_children)
+        r = run(key, a.max_children, a.incremental, a.sample, a.seed)
         c = r["counts"]
         killed = c.get("killed", 0) + c.get("timeout", 0)
         total = sum(c.values()) - c.get("skipped", 0)
@@ -142,6 +219,10 @@ def main(argv=None) -> int:
         rows.append((key, killed, total, score, r["wall_s"], c))
         print(f"{key:14s} killed {killed:4d} / {total:4d} = {score:5.1f} %   {r['wall_s']:7.1f} s   {c}",
               flush=True)
+        if "population" in r:
+            lo, hi = wilson(killed, total)
+            print(f"{'':14s} a sample of {total} of {r['population']} mutants (seed {a.seed}): "
+                  f"95 % interval of the module's score {100 * lo:.1f}-{100 * hi:.1f} %", flush=True)
         if a.show_survivors:
             for name, s in sorted(r["status"].items()):
                 if s == "survived":

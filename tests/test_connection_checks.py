@@ -1,0 +1,371 @@
+"""The checks of one connection or recorded signal (orchestrator/checks/connections.py):
+each refusal with its exact message (file:line: key: message), and the links a valid
+connection resolves to (member pairs, source columns, the gain and offset of a port
+map's scale). Python units only (no FMU build), so the mutation run of the module
+(tests/mutation/run.py connections) takes seconds per mutant. FMU-only cases (an FMI
+Integer port, a port map with scale and offset, the port-map hint of a vendor FMU) are
+checked by calling ``resolve_connection`` with hand-made port specs."""
+import dataclasses
+import textwrap
+
+import numpy as np
+import pytest
+
+from orchestrator.checks.connections import _unit_differs, resolve_connection
+from orchestrator.checks.validate import load_scenario
+from orchestrator.scenario.spec import Problems
+from orchestrator.scenario.types import ScenarioError
+from orchestrator.units.interface import PortSpec
+
+MOCK = "orchestrator.units.mock"
+UNITS = f"""
+sets:
+  j: {{members: [a, b]}}
+  k: {{members: [a, b]}}
+units:
+  g: {{python: "{MOCK}:Gain", rate: 10}}
+  s: {{python: "{MOCK}:Sink", rate: 10}}
+  rep: {{python: "{MOCK}:Gain", rate: 10, for_each: j}}
+  rep2: {{python: "{MOCK}:Sink", rate: 10, for_each: k}}
+  len: {{python: "length_units:Length", rate: 10, settings: {{unit: mm}}, for_each: j}}
+  tot: {{python: "length_units:Summer", rate: 10, settings: {{unit: m, n: 3}}}}
+  one: {{python: "length_units:Gauge", rate: 10, settings: {{unit: rad}}}}
+sources:
+  cmd: {{file: c.npz, rate: 10, ports: {{u: cmd}}}}
+  cj: {{file: cj.npz, rate: 10, for_each: j, ports: {{v: cmd}}}}
+"""
+
+
+def write(tmp_path, connections=(), signals=(), extra=""):
+    np.savez(tmp_path / "c.npz", cmd=np.arange(10.0))
+    np.savez(tmp_path / "cj.npz", cmd=np.arange(20.0).reshape(10, 2))
+    text = "name: wire\nduration_s: 0.5\n" + textwrap.dedent(UNITS).lstrip() + extra
+    if connections:
+        text += "connections:\n" + "".join(f"  - {c}\n" for c in connections)
+    if signals:
+        text += "record:\n  r:\n    rate: 10\n    signals:\n" + "".join(f"      - {s}\n" for s in signals)
+    p = tmp_path / "w.yaml"
+    p.write_text(text)
+    return p, text.splitlines()
+
+
+def problems(tmp_path, connections=(), signals=()):
+    """The problems about the given connections / recorded signals, as 'line: key: message',
+    with the line checked to be the connection's (or signal's) own line."""
+    p, lines = write(tmp_path, connections, signals)
+    with pytest.raises(ScenarioError) as e:
+        load_scenario(p)
+    out = []
+    for prob in e.value.problems:
+        assert prob.startswith(f"{p}:"), prob
+        line, key, msg = prob[len(f"{p}:"):].split(": ", 2)
+        if key.startswith("connections[") or key.startswith("record."):
+            i = int(key[len("connections["):-1]) if key.startswith("connections[") else None
+            text = lines[int(line) - 1]
+            want = connections[i] if i is not None else None
+            assert want is None or text == f"  - {want}", (prob, text)
+            out.append(f"{key}: {msg}")
+    return out
+
+
+@pytest.mark.parametrize("conn, message", [
+    ("g.y -> cmd.u", "'cmd.u': a source cannot be a destination (connect it as 'from')"),
+    ("g.y -> gg.u", "no unit 'gg' (valid: cj, cmd, g, len, one, rep, rep2, s, tot); did you mean 'g'?"),
+    ("g.y -> zzz.u", "no unit 'zzz' (valid: cj, cmd, g, len, one, rep, rep2, s, tot)"),
+    ("s.u -> g.y", "causality: 'g.y' is an output; a connection ends at an input (inputs: u)"),
+    ("s.echo -> g.k", "causality: 'g.k' is a parameter; set it under units.g.parameters (inputs: u)"),
+    ("s.echo -> g.uu", f"'uu' is not a port of g (python: {MOCK}:Gain; inputs: u); did you mean 'u'?"),
+    ("s.echo -> g.zz", f"'zz' is not a port of g (python: {MOCK}:Gain; inputs: u)"),
+    ("s.echo -> rep[aa].u", "'aa' is not a member of rep (set j); did you mean 'a'?"),
+    ("s.echo -> rep[zz].u", "'zz' is not a member of rep (set j)"),
+    ("s.echo -> g[a].u", "'a' is not a member of g (not replicated)"),
+    ("cmd.x -> g.u", "source 'cmd' has no port 'x' (ports: u)"),
+    ("cmd.uu -> g.u", "source 'cmd' has no port 'uu' (ports: u); did you mean 'u'?"),
+    ("s.u -> g.u", "causality: 's.u' is an input; a connection starts at an output (outputs: echo)"),
+    ("s.ech -> g.u", f"'ech' is not a port of s (python: {MOCK}:Sink; outputs: echo); did you mean 'echo'?"),
+    ("s.zz -> g.u", f"'zz' is not a port of s (python: {MOCK}:Sink; outputs: echo)"),
+    ("sss.y -> g.u", "no unit or source 'sss' (valid: cj, cmd, g, len, one, rep, rep2, s, tot); did you mean 's'?"),
+    ("rep[bb].y -> g.u", "'bb' is not a member of rep; did you mean 'b'?"),
+    ("g[a].y -> s.u", "'a' is not a member of g (not replicated)"),
+    ("cj[c].v -> g.u", "'c' is not a member of cj"),
+    ("rep.y -> rep2[a].u", "'rep.y' has one value per member of 'j'; pick one ('rep[member].y') to drive 'rep2[a].u'"),
+    ("rep.y -> g.u", "'rep.y' is replicated over 'j' but 'g' is not; pick a member: 'rep[member].y'"),
+    ("rep.y -> rep2.u", "'rep' is replicated over 'j', 'rep2' over 'k': member-wise connections need the same set"),
+])
+def test_each_refused_connection_names_its_line_key_and_the_valid_choices(tmp_path, conn, message):
+    got = problems(tmp_path, [conn])
+    assert got == [f"connections[0]: {message}"], got
+
+
+@pytest.mark.parametrize("conn, message", [
+    ("len[a].y -> tot.q_1",
+     "unit mismatch: 'len[a].y' is in mm, 'tot.q_1' in m: 1 mm = 0.001 m; convert with gain: 0.001 on this "
+     "connection; or set unit_check: false if intended"),
+    ("len[a].y -> one.u",
+     "unit mismatch: 'len[a].y' is in mm, 'one.u' in rad (a different quantity); convert with gain:; or set "
+     "unit_check: false if intended"),
+])
+def test_a_unit_mismatch_says_the_factor_or_a_different_quantity(tmp_path, conn, message):
+    got = problems(tmp_path, [conn])
+    assert got == [f"connections[0]: {message}"], got
+
+
+@pytest.mark.parametrize("conn, message", [
+    ("g.y -> tot.q_*", "fan-in 'tot.q_*': the source must be a replicated unit's output ('unit.port' of a unit "
+                       "with for_each), got 'g.y'"),
+    ("len[a].y -> tot.q_*", "fan-in 'tot.q_*': the source must be a replicated unit's output ('unit.port' of a "
+                            "unit with for_each), got 'len[a].y'"),
+    ("cj.v -> tot.q_*", "fan-in 'tot.q_*': the source must be a replicated unit's output ('unit.port' of a unit "
+                        "with for_each), got 'cj.v'"),
+    ("len.y -> rep2.u*", "fan-in 'rep2.u*': the destination must be one unit, not replicated over 'k' or a member"),
+    ("len.y -> tot[a].q_*", "fan-in 'tot[a].q_*': the destination must be one unit, not replicated over 'None' "
+                            "or a member"),
+    ("len.yy -> tot.q_*", "'yy' is not an output of len (python: length_units:Length; outputs: y); did you mean 'y'?"),
+    ("len.y -> tot.q_1*", "fan-in 'tot.q_1*': 2 members of 'j' but tot has 1 inputs named 'q_1...'"),
+    ("len.y -> tot.q_*", "unit mismatch: 'len.y' is in mm, 'tot.q_0' in m (convert with gain:, or set "
+                         "unit_check: false if intended)"),
+])
+def test_fan_in_refusals(tmp_path, conn, message):
+    got = problems(tmp_path, [conn])
+    assert got == [f"connections[0]: {message}"], got
+
+
+def held_scenario(tmp_path, connections, signals=()):
+    """A valid scenario: every input not driven by a connection is held at 0."""
+    p, _ = write(tmp_path, connections, signals)
+    text = p.read_text()
+    driven = set()
+    for c in connections:
+        dst = c.split("->")[1].strip() if "->" in c else c.split("to:")[1].split(",")[0].strip()
+        driven.add(dst.split(".")[0].split("[")[0])
+    for unit, port in {"g": "u", "s": "u", "rep": "u", "rep2": "u", "one": "u"}.items():
+        if unit not in driven:
+            text = text.replace(f"  {unit}: {{python", f"  {unit}: {{inputs: {{{port}: 0.0}}, python", 1)
+    if "tot" not in driven:
+        text = text.replace("  tot: {python", "  tot: {inputs: {q_0: 0.0, q_1: 0.0, q_2: 0.0}, python", 1)
+    p.write_text(text)
+    return load_scenario(p)
+
+
+def test_fan_in_links_member_i_to_the_ith_input_in_declared_order(tmp_path):
+    """len over j = [a, b] into tot.q_*: len[a] -> q_0, len[b] -> q_1, q_2 left over (held);
+    the connection's gain 1e-3 (mm to m) and offset 0.5 on each link, no port map."""
+    p, _ = write(tmp_path, ["{from: len.y, to: tot.q_*, gain: 0.001, offset: 0.5}"])
+    text = p.read_text().replace("  tot: {python", "  tot: {inputs: {q_2: 0.0}, python", 1)
+    for unit in ("g", "s", "rep", "rep2", "one"):
+        text = text.replace(f"  {unit}: {{python", f"  {unit}: {{inputs: {{u: 0.0}}, python", 1)
+    p.write_text(text)
+    assert link_rows(load_scenario(p)) == [("tot", "q_0", "unit", "len[a]", "y", -1, 0.001, 0.5, 0),
+                                           ("tot", "q_1", "unit", "len[b]", "y", -1, 0.001, 0.5, 0)]
+
+
+def link_rows(scen):
+    return [(ln.dst, ln.dst_port, ln.src_kind, ln.src, ln.src_port, ln.src_col, ln.gain, ln.offset, ln.delay)
+            for ln in scen.wiring.links]
+
+
+def test_member_pairs_of_valid_connections(tmp_path):
+    """Member-wise (same set), one member broadcast to all, one source column per member,
+    a plain source into a replicated unit (broadcast), and one member picked on both ends."""
+    scen = held_scenario(tmp_path, ["cj.v -> rep.u", "rep[b].y -> rep2.u", "{from: cmd.u, to: s.u, gain: 2.0, "
+                                    "offset: -1.0, delay: 1}", "rep[a].y -> g.u"])
+    assert link_rows(scen) == [
+        ("rep[a]", "u", "source", "cj", "v", 0, 1.0, 0.0, 0),
+        ("rep[b]", "u", "source", "cj", "v", 1, 1.0, 0.0, 0),
+        ("rep2[a]", "u", "unit", "rep[b]", "y", -1, 1.0, 0.0, 0),
+        ("rep2[b]", "u", "unit", "rep[b]", "y", -1, 1.0, 0.0, 0),
+        ("s", "u", "source", "cmd", "u", 0, 2.0, -1.0, 1),
+        ("g", "u", "unit", "rep[a]", "y", -1, 1.0, 0.0, 0)]
+    scen = held_scenario(tmp_path, ["cmd.u -> rep.u", "cj[b].v -> rep2.u", "g.y -> s.u"])
+    assert link_rows(scen) == [
+        ("rep[a]", "u", "source", "cmd", "u", 0, 1.0, 0.0, 0),
+        ("rep[b]", "u", "source", "cmd", "u", 0, 1.0, 0.0, 0),
+        ("rep2[a]", "u", "source", "cj", "v", 1, 1.0, 0.0, 0),
+        ("rep2[b]", "u", "source", "cj", "v", 1, 1.0, 0.0, 0),
+        ("s", "u", "unit", "g", "y", -1, 1.0, 0.0, 0)]
+    scen = held_scenario(tmp_path, ["{from: 'len[a].y', to: tot.q_0, gain: 0.001}",
+                                    "{from: 'len[b].y', to: tot.q_1, unit_check: false}",
+                                    "{from: cmd.u, to: tot.q_2, unit_check: false}"])
+    assert link_rows(scen) == [("tot", "q_0", "unit", "len[a]", "y", -1, 0.001, 0.0, 0),
+                               ("tot", "q_1", "unit", "len[b]", "y", -1, 1.0, 0.0, 0),
+                               ("tot", "q_2", "source", "cmd", "u", 0, 1.0, 0.0, 0)]
+
+
+def test_recorded_signals_and_their_refusals(tmp_path):
+    scen = held_scenario(tmp_path, [], ["cmd.u", "cj.v", "cj[b].v", "len.y", "len[a].y", "tot.total", "g.y"])
+    recs = {s.name: (s.columns, s.members, s.unit) for s in scen.wiring.recorders["r"]}
+    assert recs == {
+        "cmd.u": ([("source", "cmd", "u", 0)], None, "1"),
+        "cj.v": ([("source", "cj", "v", 0), ("source", "cj", "v", 1)], ["a", "b"], "1"),
+        "cj[b].v": ([("source", "cj", "v", 1)], None, "1"),
+        "len.y": ([("unit", "len[a]", "y", -1), ("unit", "len[b]", "y", -1)], ["a", "b"], "mm"),
+        "len[a].y": ([("unit", "len[a]", "y", -1)], None, "mm"),
+        "tot.total": ([("unit", "tot", "total", -1)], None, "m"),
+        "g.y": ([("unit", "g", "y", -1)], None, "1")}
+    got = problems(tmp_path, [], ["cmd.x", "cmd.uu", "cj[c].v", "cmd[a].u", "zz.y", "len.yy", "g.u", "g.k",
+                                  "len[aa].y", "g[a].y"])
+    k = "record.r.signals: "
+    assert got == [k + "source 'cmd' has no port 'x' (ports: u)",
+                   k + "source 'cmd' has no port 'uu' (ports: u); did you mean 'u'?",
+                   k + "'c' is not a member of source cj",
+                   k + "'a' is not a member of source cmd",
+                   k + "record of unknown signal 'zz.y': no unit or source 'zz' (valid: cj, cmd, g, len, one, "
+                       "rep, rep2, s, tot)",
+                   k + "record of unknown signal 'len.yy': 'yy' is not an output of len (outputs: y); did you "
+                       "mean 'y'?",
+                   k + "record of unknown signal 'g.u': 'u' is an input (record the output that drives it) of g "
+                       "(outputs: y)",
+                   k + "record of unknown signal 'g.k': 'k' is not an output of g (outputs: y)",
+                   k + "'aa' is not a member of len; did you mean 'a'?",
+                   k + "'a' is not a member of g (not replicated)"], got
+
+
+# ---- FMU-only port kinds, through resolve_connection with hand-made port specs ------------------
+
+def _resolve(scen, conn_index, *, src_port=None, dst_port=None, fmu=None):
+    """resolve_connection for the scenario's connection, with the source unit's output and/or
+    the destination unit's input replaced (in the interfaces and in every instance)."""
+    w = scen.wiring
+    c = scen.connections[conn_index]
+    ifaces = dict(w.interfaces)
+
+    def swap(unit, group, spec):
+        iface = ifaces[unit]
+        ports = dict(getattr(iface, group))
+        non_real = dict(iface.non_real)
+        if spec.type in ("Real", "Float64", "Float32") or spec.type == "String":
+            ports[spec.name] = spec
+        else:
+            ports.pop(spec.name, None)
+            non_real[spec.name] = spec
+        ifaces[unit] = dataclasses.replace(iface, **{group: ports, "non_real": non_real})
+    if src_port is not None:
+        swap(c.src.unit, "outputs", src_port)
+    if dst_port is not None:
+        swap(c.dst.unit, "inputs", dst_port)
+    insts = {n: dataclasses.replace(i, iface=ifaces[i.unit]) for n, i in w.instances.items()}
+    if fmu is not None:
+        scen.units[c.src.unit] = dataclasses.replace(scen.units[c.src.unit], fmu=fmu)
+    probs = Problems("w.yaml")
+    links = resolve_connection(scen, c, insts, ifaces, w.sources, probs)
+    return links, [f"{p.key}: {p.message}" for p in probs.items]
+
+
+def test_a_port_map_scale_and_offset_enter_the_link(tmp_path):
+    """SI = scale * x + offset on both ends (units.fmu_file): a source in mm-scaled FMU units
+    (scale 1e-3, offset 0.2) into an input read through scale 2, offset 0.1, with the
+    connection's gain 3 and offset 0.5: the link computes the destination's FMU value
+    x_dst = ((3 (1e-3 x + 0.2) + 0.5) - 0.1) / 2, i.e. gain 1.5e-3, offset 0.5. Exact in binary
+    up to one rounding (rel 1e-15)."""
+    scen = held_scenario(tmp_path, ["{from: g.y, to: s.u, gain: 3.0, offset: 0.5}"])
+    links, probs = _resolve(scen, 0, src_port=PortSpec("y", "output", scale=1e-3, offset=0.2),
+                            dst_port=PortSpec("u", "input", scale=2.0, offset=0.1))
+    assert probs == [] and len(links) == 1
+    assert links[0].gain == pytest.approx(1.5e-3, rel=1e-15)
+    assert links[0].offset == pytest.approx(((3 * 0.2 + 0.5) - 0.1) / 2, rel=1e-15)
+    # a scale on the source only, on the destination only
+    links, _ = _resolve(scen, 0, src_port=PortSpec("y", "output", scale=1e-3, offset=0.0))
+    assert (links[0].gain, links[0].offset) == (3e-3, 0.5)
+    links, _ = _resolve(scen, 0, src_port=PortSpec("y", "output", offset=0.2))
+    assert (links[0].gain, links[0].offset) == (3.0, pytest.approx(3 * 0.2 + 0.5, rel=1e-15))
+    links, _ = _resolve(scen, 0, dst_port=PortSpec("u", "input", offset=0.1))
+    assert (links[0].gain, links[0].offset) == (3.0, pytest.approx(0.4, rel=1e-15))
+
+
+def test_integer_and_boolean_ports(tmp_path):
+    scen = held_scenario(tmp_path, ["g.y -> s.u", "cmd.u -> g.u"])
+    # an Int32 output not named in a port map sits in non_real: refused with the port-map recipe
+    _, probs = _resolve(scen, 0, src_port=PortSpec("y", "output", type="Int32"))
+    assert probs == ["connections[0]: type mismatch: 'g.y' is an FMI Int32 that the unit's port map does not "
+                     "name; an integer or Boolean port is connected through a port-map entry (port_map: {y: y}; no "
+                     "unit or scale), which the fit report of cosim check shows"]
+    _, probs = _resolve(scen, 0, dst_port=PortSpec("u", "input", type="Boolean"))
+    assert probs == ["connections[0]: type mismatch: 's.u' is an FMI Boolean that the unit's port map does not "
+                     "name; an integer or Boolean port is connected through a port-map entry (port_map: {u: u}; no "
+                     "unit or scale), which the fit report of cosim check shows"]
+    _, probs = _resolve(scen, 0, src_port=PortSpec("y", "output", type="String"))
+    assert probs == ["connections[0]: type mismatch: 'g.y' is String; Real/Float64 ports, and integer or "
+                     "Boolean ports named in a port map, can be connected"]
+    _, probs = _resolve(scen, 0, dst_port=PortSpec("u", "input", type="String"))
+    assert probs == ["connections[0]: type mismatch: 's.u' is String; Real/Float64 ports, and integer or "
+                     "Boolean ports named in a port map, can be connected"]
+
+
+def test_a_vendor_fmu_output_in_another_unit_gets_the_port_map_hint(tmp_path):
+    scen = held_scenario(tmp_path, ["{from: g.y, to: s.u}"])
+    _, probs = _resolve(scen, 0, src_port=PortSpec("y", "output", unit="mm"),
+                        dst_port=PortSpec("u", "input", unit="m"), fmu=tmp_path / "vendor.fmu")
+    assert probs == ["connections[0]: unit mismatch: 'g.y' is in mm, 's.u' in m: 1 mm = 0.001 m; convert with "
+                     "gain: 0.001 on this connection, or map the FMU's variable onto a port in SI: "
+                     "units.g.port_map: {u: {variable: y}}, then connect g.u (the declared mm is converted for "
+                     "every connection; add scale: -1.0 if its sign is opposite); or set unit_check: false if "
+                     "intended"]
+
+
+def test_a_declared_dimensionless_port_states_the_rule(tmp_path):
+    """An FMU's declared unit 1 (Python units cannot declare it) wired to rad at gain 1."""
+    scen = held_scenario(tmp_path, ["g.y -> s.u"])
+    _, probs = _resolve(scen, 0, src_port=PortSpec("y", "output", unit="1"),
+                        dst_port=PortSpec("u", "input", unit="rad"))
+    assert probs == [
+        "connections[0]: unit mismatch: 'g.y' is in 1, 's.u' in rad (a different quantity); convert with gain:. "
+        "A port in 1 is a declared dimensionless quantity (a normalized command, a ratio, a count), not a "
+        "wildcard: it connects without a statement only to another dimensionless port of factor 1; to drive rad "
+        "from it (or read it as rad) say how many rad per 1 with gain: on this connection, or in the vendor "
+        "unit's port map (unit:, scale:, scale_unit:); or set unit_check: false if intended"]
+    _, probs = _resolve(scen, 0, src_port=PortSpec("y", "output", unit="rad"),
+                        dst_port=PortSpec("u", "input", unit="1"))
+    assert "to drive rad from it (or read it as rad) say how many rad per 1" in probs[0]
+    # two declared dimensionless ports of different factor (percent): no rule, the factor
+    _, probs = _resolve(scen, 0, src_port=PortSpec("y", "output", unit="%"),
+                        dst_port=PortSpec("u", "input", unit="1"))
+    assert probs == ["connections[0]: unit mismatch: 'g.y' is in %, 's.u' in 1: 1 % = 0.01 1; convert with gain: "
+                     "0.01 on this connection; or set unit_check: false if intended"]
+
+
+def test_a_typed_port_connects_only_to_dimensionless_or_undeclared_ports(tmp_path):
+    """The port-mapped Integer reaches resolve_connection as a typed PortSpec among the
+    outputs (named in the port map): into rad it is refused, into 1 or an undeclared port it
+    connects, gain 1."""
+    scen = held_scenario(tmp_path, ["g.y -> s.u"])
+    typed = PortSpec("y", "output", type="Int32")
+    w = scen.wiring
+    c = scen.connections[0]
+    for dst, ok in ((PortSpec("u", "input", unit="rad"), False), (PortSpec("u", "input", unit="1"), True),
+                    (PortSpec("u", "input", unit="1", unit_declared=False), True),
+                    (PortSpec("u", "input", unit="furlong/fortnight"), False)):
+        ifaces = dict(w.interfaces)
+        ifaces["g"] = dataclasses.replace(ifaces["g"], outputs={"y": typed})
+        ifaces["s"] = dataclasses.replace(ifaces["s"], inputs={"u": dst})
+        insts = {n: dataclasses.replace(i, iface=ifaces[i.unit]) for n, i in w.instances.items()}
+        probs = Problems("w.yaml")
+        links = resolve_connection(scen, c, insts, ifaces, w.sources, probs)
+        if ok:
+            assert not probs and [(ln.gain, ln.offset) for ln in links] == [(1.0, 0.0)], probs.lines()
+        else:
+            assert [p.message for p in probs.items] == [
+                f"type mismatch: 'g.y' is an FMI Int32 (a dimensionless mode, count or enable), 's.u' is in "
+                f"{dst.unit}: an integer or Boolean port connects only to a dimensionless (1) or undeclared "
+                f"port; a quantity in {dst.unit} needs a real variable on the FMU"]
+
+
+@pytest.mark.parametrize("a, b, differs", [
+    ("m", "m", False), ("N.m", "Nm", False), ("mm", "m", True), ("m", "rad", True),
+    ("", "mm", False), ("mm", "", False), (None, "mm", False), ("mm", None, False),
+    ("K", "degC", True),                      # same dimension and factor, different offset
+    ("furlong", "m", True), ("m", "furlong", True),   # not parseable: a conversion is needed
+    ("1", "rad", True), ("rad", "1", True),
+])
+def test_unit_differs_on_unit_strings(a, b, differs):
+    """Strings are taken as declared units (a declared 1 is dimensionless, not a wildcard)."""
+    assert _unit_differs(a, b) is differs
+
+
+def test_an_undeclared_dimensionless_port_matches_any_unit():
+    und = PortSpec("u", "input", unit="1", unit_declared=False)
+    dec = PortSpec("v", "input", unit="1")
+    rad = PortSpec("w", "output", unit="rad")
+    assert _unit_differs(und, rad) is False and _unit_differs(rad, und) is False
+    assert _unit_differs(dec, rad) is True and _unit_differs(rad, dec) is True
+    # 1e-12 relative: a factor written two ways (mm vs 0.001 m as a unit definition) is the same
+    assert _unit_differs(PortSpec("a", "output", unit="mN.m"), PortSpec("b", "input", unit="N.mm")) is False
