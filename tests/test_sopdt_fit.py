@@ -125,3 +125,16 @@ def test_zero_max_delay_fits_a_delay_free_joint():
     assert fit.T == 0.0 and fit.initial[3] == 0.0
     for k, v in TRUE.items():
         assert getattr(fit, k) == pytest.approx(v, rel=1e-6), k
+
+
+def test_equation_error_start_has_the_offset_with_its_sign():
+    """The least-squares start (``_equation_error``) regresses u(t - T) = a2 y'' + a1 y' + a0 y
+    + c, so at the true delay its offset is c itself: +0.05 rad, not -0.05 (the sign was
+    reversed until 2026-12-17 and only the output-error refinement hid it). 0.01 rad: the
+    start is biased by the 15 Hz prefilter and the numerical derivatives (0.047 measured)."""
+    from controllers.identification.sopdt import _equation_error
+    u = command(seed=1)
+    y = fine_grid_joint(u, **TRUE, T=0.025, c=0.05)
+    cands = _equation_error(u, y, FS, 0.1, KW["prefilter_hz"], KW["prefilter_order"], True)
+    res, (a2, a1, a0, T0, c) = min(cands, key=lambda r: r[0])
+    assert c == pytest.approx(0.05, abs=0.01)

@@ -199,7 +199,7 @@ def _equation_error(theta_c, theta, fs, max_delay_s, prefilter_hz, prefilter_ord
         target = uf[k - d]
         coef, *_ = np.linalg.lstsq(X, target, rcond=None)
         res = float(np.sum((X @ coef - target) ** 2)) / k.size
-        c = -coef[3] if fit_offset else 0.0  # regression was u = a.theta + const, const = -c
+        c = coef[3] if fit_offset else 0.0   # eq. (2) with the load: u(t - T) = a.theta + c
         # a filtered ZOH command looks about half a sample later than the held one
         T0 = min(max(d * h - 0.5 * h, 0.0), max_delay_s)
         out.append((res, (float(coef[0]), float(coef[1]), float(coef[2]), float(T0), float(c))))
