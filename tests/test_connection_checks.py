@@ -102,8 +102,8 @@ def test_each_refused_connection_names_its_line_key_and_the_valid_choices(tmp_pa
      "unit mismatch: 'len[a].y' is in mm, 'tot.q_1' in m: 1 mm = 0.001 m; convert with gain: 0.001 on this "
      "connection; or set unit_check: false if intended"),
     ("len[a].y -> one.u",
-     "unit mismatch: 'len[a].y' is in mm, 'one.u' in rad (a different quantity); convert with gain:; or set "
-     "unit_check: false if intended"),
+     "unit mismatch: 'len[a].y' is in mm, 'one.u' in rad (a different quantity): a transmission between "
+     "them is its ratio as gain: on this connection; or set unit_check: false if intended"),
 ])
 def test_a_unit_mismatch_says_the_factor_or_a_different_quantity(tmp_path, conn, message):
     got = problems(tmp_path, [conn])
@@ -308,7 +308,8 @@ def test_a_declared_dimensionless_port_states_the_rule(tmp_path):
     _, probs = _resolve(scen, 0, src_port=PortSpec("y", "output", unit="1"),
                         dst_port=PortSpec("u", "input", unit="rad"))
     assert probs == [
-        "connections[0]: unit mismatch: 'g.y' is in 1, 's.u' in rad (a different quantity); convert with gain:. "
+        "connections[0]: unit mismatch: 'g.y' is in 1, 's.u' in rad (a different quantity): a transmission "
+        "between them is its ratio as gain: on this connection. "
         "A port in 1 is a declared dimensionless quantity (a normalized command, a ratio, a count), not a "
         "wildcard: it connects without a statement only to another dimensionless port of factor 1; to drive rad "
         "from it (or read it as rad) say how many rad per 1 with gain: on this connection, or in the vendor "

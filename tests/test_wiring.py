@@ -38,7 +38,7 @@ def test_a_unit_mismatch_at_gain_1_is_refused_with_line_and_hint(tmp_path, src, 
         load_scenario(scenario(tmp_path, src, dst))
     text = "\n".join(e.value.problems)
     assert f"u.yaml:9: connections[0]: unit mismatch: 'src.y' is in {src}, 'dst.u' in {dst}" in text, text
-    assert "convert with gain:" in text
+    assert "gain: " in text and "on this connection" in text     # the hint says how to convert
 
 
 def test_the_converting_gain_is_accepted_and_applied(tmp_path):

@@ -249,8 +249,10 @@ def _unit_mismatch(scen, src: Endpoint, dst: Endpoint, sp, dp) -> str:
         f = a.factor / b.factor
         msg += f": 1 {sp.unit} = {f:.6g} {dp.unit}; convert with gain: {f:.6g} on this connection"
     else:
-        msg += " (a different quantity" if a is not None else " ("
-        msg += "); convert with gain:"
+        msg += (" (a different quantity): a transmission between them is its ratio as gain: on "
+                "this connection" if a is not None else
+                " (a unit the checker cannot read, so no factor is known): give the factor as "
+                "gain: on this connection")
     msg += _dimensionless_rule(sp, dp)
     spec = scen.units.get(src.unit)
     if spec is not None and spec.fmu is not None and not spec.port_map:
