@@ -207,3 +207,43 @@ stages:
     assert study == {"x": "done", "y": "ok"}
     assert (out / "x" / "runs.txt").read_text() == "run\n"
     assert (out / "y" / "runs.txt").read_text() == "run\nrun\n"      # interrupted, then run
+
+
+#: stage b fails while it builds its system: the ValveController refuses K_theta < 0 in
+#: its initialization (a UnitError), or the base file's p_type_ilc block refuses a
+#: reference source at another rate than the command's (a ScenarioError naming the
+#: base file's line); a is independent of b and finishes
+BAD_STAGE = {
+    "fmu_parameter": ("overrides: {units: {valve: {parameters: {K_theta: -1.0}}}}",
+                      "K_theta = -1 is invalid (must be >= 0)"),
+    "block_in_base": ("overrides: {sources: {reference: {rate: 60}}}",
+                      "base.yaml:58: campaign.blocks[0] (p_type_ilc): ValueError: p_type_ilc: "
+                      "reference and command sources must have the same rate"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_STAGE))
+def test_bad_input_found_in_a_stage_on_a_worker_exits_2_as_without_workers(tmp_path, case):
+    """`cosim run --workers 2`: bad input found while a stage builds its system gives exit 2
+    and the same message as the sequential run (which stops there); the independent stage
+    a is finished and kept (ok in study.json). The block's line is the base file's: the
+    stage's scenario is pickled to the worker, with the base file's line as its text."""
+    override, fragment = BAD_STAGE[case]
+    demo_study(tmp_path, "", name="base.yaml")
+    p = tmp_path / "study.yaml"
+    p.write_text(f"base: base.yaml\nstages:\n  - {{name: a, kind: campaign}}\n"
+                 f"  - {{name: b, kind: campaign, {override}}}\n")
+    cosim = [sys.executable, "-m", "orchestrator.cli", "run", str(p), "--quiet"]
+    seq = subprocess.run([*cosim, "--out", str(tmp_path / "seq")], capture_output=True,
+                         text=True, env=env(), timeout=300)
+    con = subprocess.run([*cosim, "--out", str(tmp_path / "con"), "--workers", "2"],
+                         capture_output=True, text=True, env=env(), timeout=300)
+    assert seq.returncode == 2, seq.stderr
+    assert con.returncode == 2, con.stderr
+    assert fragment in seq.stderr
+    # the whole message, from "cosim:" on (Dask may warn before it, e.g. a busy port)
+    assert con.stderr[con.stderr.index("cosim: "):] == seq.stderr[seq.stderr.index("cosim: "):]
+    study = {e["name"]: e for e in json.loads((tmp_path / "con/study.json").read_text())["stages"]}
+    assert study["a"]["status"] == "ok" and study["b"]["status"] == "failed"
+    assert fragment.split(": ", 3)[-1] in study["b"]["message"]
+    assert len(list((tmp_path / "con/a/trials").glob("trial_*.h5"))) == 2

@@ -24,6 +24,11 @@ class ScenarioError(ValueError):
         super().__init__(f"{n} problem{'s' if n != 1 else ''} in the scenario:\n"
                          + "\n".join("  " + p for p in self.problems))
 
+    def __reduce__(self):
+        # rebuilt from its problems (a Dask worker sends it to the parent pickled; the
+        # default rebuilds from args, the joined message, and would split it into letters)
+        return (type(self), (self.problems,), self.__dict__)
+
 
 #: Lines from here on do not exist in any file: they stand for a value given
 #: elsewhere (``--set KEY=VALUE``, a sweep variant; see
@@ -75,6 +80,19 @@ class Loc:
 
     def __str__(self):
         return place(self.file, self.line)
+
+    def __reduce__(self):
+        # a line that stands for another origin (a base file's line, --set) is an index
+        # into this process's origin table: another process (a Dask worker running a
+        # stage of a pickled study) gets the origin's text and registers it there
+        if self.line >= ORIGIN_LINE:
+            return (_origin_loc, (self.file, _origin_texts[self.line - ORIGIN_LINE]))
+        return (Loc, (self.file, self.line))
+
+
+def _origin_loc(file: str, origin: str) -> Loc:
+    """A :class:`Loc` of ``file`` standing for ``origin`` in this process (unpickling)."""
+    return Loc(file, origin_line(origin))
 
 
 @dataclass

@@ -19,6 +19,12 @@ Faults and interruption, as in a sequential study:
   study fails (``cosim run`` exit 1). A stage whose worker dies is retried
   once (``allowed-failures: 1``), then failed with the last lines of its
   ``stage.log``.
+* an exception that escapes the stage (in a sequential study it leaves
+  :func:`~orchestrator.campaigns.campaign.run_study`: a bad parameter found
+  while the stage builds its system, a ``ScenarioError`` of a block's
+  settings, a bug) fails that stage as above and is raised again in the
+  parent once the other stages are done, so ``cosim run`` gives it the exit
+  code and message it gives without ``--workers`` (exit 2 for bad input).
 * Ctrl-C cancels the running stages and keeps the finished ones
   (``study.json`` lists them); ``cosim run --resume OUT`` runs the rest
   (an interrupted campaign continues from its last finished trial).
@@ -57,7 +63,8 @@ def stage_task(scenario, name: str, out: str, resume: bool, deps: dict) -> dict:
     Returns
     -------
     dict
-        ``status`` (ok / failed), ``message``, ``outputs``, ``wall_time_s``.
+        ``status`` (ok / failed), ``message``, ``outputs``, ``wall_time_s``; and
+        ``raised``, the exception, when one escaped ``run_stage``.
     """
     import importlib
     import traceback
@@ -77,10 +84,17 @@ def stage_task(scenario, name: str, out: str, resume: bool, deps: dict) -> dict:
                           resume=resume, progress=Progress(stream=log))
             res = {"status": r.status, "message": r.message, "outputs": r.outputs,
                    "wall_time_s": r.wall_time_s}
-        except Exception as e:  # noqa: BLE001 - one stage fails alone
-            log.write(traceback.format_exc())
+        except Exception as e:  # noqa: BLE001 - sent to the parent, which raises it
+            # what escapes run_stage (bad input found while the stage builds its system, a
+            # bug) goes to the parent as the exception itself (returned, not raised: the
+            # worker would log it as a Dask compute error): it fails this stage alone
+            # there, and is raised once the others are done, so that `cosim run` maps it
+            # to its exit code as it does without --workers
+            tb = traceback.format_exc()
+            log.write(tb)
+            e.add_note(f"raised on a Dask worker in stage '{name}':\n{tb.rstrip()}")
             res = {"status": "failed", "message": f"{type(e).__name__}: {e}", "outputs": {},
-                   "wall_time_s": time.monotonic() - t0}
+                   "wall_time_s": time.monotonic() - t0, "raised": e}
         log.write(f"{time.strftime('%H:%M:%S')} stage {name}: {res['status']} {res['message']}\n")
     return res
 
@@ -159,6 +173,7 @@ def run_study_concurrent(scenario, out, *, resume: bool = False, workers: int | 
         results = {n: client.scatter([{"outputs": v}], hash=False)[0] for n, v in loaded.items()}
         running: dict[str, object] = {}
         failed: dict[str, str] = {}              # stage -> the failed stage behind it
+        raised: list[BaseException] = []         # what escaped a stage's run_stage
         ac = as_completed()
 
         def dispatch():
@@ -198,6 +213,8 @@ def run_study_concurrent(scenario, out, *, resume: bool = False, workers: int | 
                 except Exception as e:  # noqa: BLE001 - one stage, recorded failed
                     res = {"status": "failed", "wall_time_s": None,
                            "message": f"{type(e).__name__}: {e}"}
+                if "raised" in res:
+                    raised.append(res.pop("raised"))
                 del running[name]
                 if res["status"] == "ok":
                     results[name] = f
@@ -214,4 +231,8 @@ def run_study_concurrent(scenario, out, *, resume: bool = False, workers: int | 
             write()
             raise
     write()
+    if raised:
+        # as run_study, where it leaves the study: `cosim run` maps it (a bad parameter
+        # found while a stage built its system: exit 2 with its message)
+        raise raised[0]
     return study_outcome([entries[n] for n in order])

@@ -60,6 +60,12 @@ class UnitError(RuntimeError):
         msg = f"unit '{unit}' failed at t={time:.6g} s: {call} returned {status}"
         super().__init__(msg + (f"\n  its log:\n{tail}" if tail else ""))
 
+    def __reduce__(self):
+        # rebuilt from its fields (a Dask worker sends it to the parent pickled; the
+        # default calls UnitError(message), which lacks time and status)
+        return (type(self), (self.unit, self.time, self.status, self.log, self.call),
+                self.__dict__)
+
 
 @dataclass
 class FmuBinding:
