@@ -479,8 +479,11 @@ def _report(a) -> int:
         for name in ("study.json", "summary.json"):
             if (a.run_dir / name).is_file():
                 read_json(a.run_dir / name)
-        for p in write_report(a.run_dir):
+        notes: list[str] = []
+        for p in write_report(a.run_dir, notes):
             print(p)
+        for n in notes:
+            _err(f"note: {n}")
     except RunDirError as e:
         _err(str(e))
         return EXIT_BAD_INPUT

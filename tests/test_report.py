@@ -125,6 +125,35 @@ def test_a_study_whose_scenario_changed_gets_an_index_and_a_note(study, tmp_path
     assert "| learn | campaign | ok | [learn/report.md](learn/report.md) |" in md
 
 
+@register_stage("test_report_fail")
+def _failing(ctx):
+    raise RuntimeError("failing as asked")
+
+
+def test_cosim_report_does_not_rerun_a_report_stage_the_run_skipped(tmp_path, capsys):
+    """proc fails, so the report stage (reads every stage) is skipped in the run; `cosim
+    report` must not run it on the missing outputs but say that it was skipped and why,
+    on stderr and in report.md, and still write the other stages' reports."""
+    from orchestrator import Scenario
+    from orchestrator.api import RunFailed
+    (tmp_path / "s.yaml").write_text(STUDY.replace("kind: test_report_proc", "kind: test_report_fail"))
+    with pytest.raises(RunFailed):
+        Scenario.load(tmp_path / "s.yaml").run(out=tmp_path / "out")
+    study = json.loads((tmp_path / "out/study.json").read_text())
+    assert [e["status"] for e in study["stages"]] == ["failed", "ok", "skipped"]
+    CALLS["report"] = 0
+    capsys.readouterr()
+    assert main(["report", str(tmp_path / "out")]) == 0
+    assert CALLS["report"] == 0                          # not run again
+    why = ("stage report (test_report_stage) not rerun: it was skipped in the run "
+           "(depends on stage 'proc', which failed)")
+    assert f"cosim: note: {why}" in capsys.readouterr().err
+    md = (tmp_path / "out/report.md").read_text()
+    assert f"**Note:** {why}" in md and "| report | test_report_stage | skipped | |" in md
+    assert (tmp_path / "out/learn/report.md").is_file()
+    assert not (tmp_path / "out/report").exists()
+
+
 def test_signal_figure_names_members_overlays_the_reference_and_labels_units(tmp_path):
     from orchestrator.running.trial import TrialResult
     t = np.arange(5) / 10.0

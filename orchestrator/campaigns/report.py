@@ -33,8 +33,16 @@ from .rundir import RunDir
 MAX_MEMBERS = 3
 
 
-def write_report(run_dir) -> list[Path]:
+def write_report(run_dir, notes: list[str] | None = None) -> list[Path]:
     """Write ``plots/*.png`` and ``report.md`` into a run (or study) directory.
+
+    Parameters
+    ----------
+    run_dir : path
+        A run or study directory.
+    notes : list of str, optional
+        Receives what a study's report could not do (a report stage not rerun, and
+        why); the study's ``report.md`` says it too.
 
     Returns
     -------
@@ -43,7 +51,7 @@ def write_report(run_dir) -> list[Path]:
     """
     run_dir = Path(run_dir)
     if (run_dir / "study.json").is_file():
-        return _study_report(run_dir)
+        return _study_report(run_dir, notes if notes is not None else [])
     rd = RunDir(run_dir)
     spec = _scenario_of(_manifest(rd))
     return _run_report(rd, spec, _figures(spec))
@@ -53,7 +61,7 @@ def write_report(run_dir) -> list[Path]:
 # a study
 
 
-def _study_report(root: Path) -> list[Path]:
+def _study_report(root: Path, problems: list[str]) -> list[Path]:
     study = json.loads((root / "study.json").read_text())
     top, note = _load_study_scenario(study)
     specs = {st.name: st for st in (top.stages if top is not None else [])}
@@ -66,8 +74,12 @@ def _study_report(root: Path) -> list[Path]:
         elif (sub / "summary.json").is_file():
             spec = specs[st["name"]].scenario if st["name"] in specs else None
             out += _run_report(RunDir(sub), spec, figures if st["kind"] == "campaign" else [])
-    problems = []
     for st in report_stages:
+        if st["status"] == "skipped":
+            # a stage it reads failed in the run: rerunning it would read what is not there
+            problems.append(f"stage {st['name']} ({st['kind']}) not rerun: it was skipped in "
+                            f"the run ({st.get('message', 'a stage it depends on failed')})")
+            continue
         if top is None or st["name"] not in specs:
             problems.append(f"stage {st['name']} ({st['kind']}) not rerun: {note}")
             continue
