@@ -4,7 +4,8 @@ Active wherever ilc-cosim is installed (entry point ``pytest11``:
 ``ilc_cosim``); ``pytest -p no:ilc_cosim`` turns it off.
 
 - Scenario files matching ``cosim_scenario_patterns`` (ini option; default
-  ``test_*.yaml *.scenario.yaml``) that have a top-level ``expect:`` section
+  ``test_*.yaml *.scenario.yaml``) that have a top-level ``expect:`` section,
+  their own or their ``base:`` file's (the file composed as ``cosim`` reads it),
   are collected; each expectation is one item, named after its key path (the
   scenario's name is a keyword, so ``-k demo_joint`` and ``-k best_error``
   select). A bad scenario or ``expect:`` section is a collection error naming
@@ -40,7 +41,9 @@ from pathlib import Path
 import pytest
 
 DEFAULT_PATTERNS = ["test_*.yaml", "*.scenario.yaml"]
-_HAS_EXPECT = re.compile(r"^expect\s*:", re.MULTILINE)
+#: a file is read as a scenario only if it may have an ``expect:`` section: its own, or
+#: one in its ``base:`` (seen once composed, as the CLI loads it)
+_MAY_EXPECT = re.compile(r"^(expect|base)\s*:", re.MULTILINE)
 _STATUS_KEYS = ("status", "stopped_because")
 _RESULT = ".cosim-result.json"
 RUNS_LOG = "cosim-runs.log"
@@ -73,7 +76,7 @@ def pytest_collect_file(file_path: Path, parent):
         text = file_path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
         return None
-    if not _HAS_EXPECT.search(text):
+    if not _MAY_EXPECT.search(text):
         return None
     return ScenarioFile.from_parent(parent, path=file_path)
 
@@ -90,20 +93,22 @@ class ScenarioFile(pytest.File):
     """A scenario file with an ``expect:`` section: one item per expectation."""
 
     def collect(self):
-        import yaml
-
         from .scenario.expectations import parse_expectations
-        from .scenario.load import read_scenario
+        from .scenario.load import compose_file, read_scenario
         from .scenario.spec import Problems, get
         from .scenario.types import ScenarioError
         try:
+            # the composed tree, as the CLI reads it: an expect: of a base: file counts
+            root = compose_file(self.path)[0]
+            node = get(root, "expect")
+            if node is None:                 # only its base: matched the quick look
+                return
             scen = read_scenario(self.path)
         except ScenarioError as e:
             raise ScenarioInvalid("\n".join(e.problems)) from None
         shown = scen_display(self.path)
         probs = Problems(shown)
-        exps = parse_expectations(get(yaml.compose(self.path.read_text()), "expect"),
-                                  shown, probs)
+        exps = parse_expectations(node, shown, probs)
         if probs:
             raise ScenarioInvalid("\n".join(probs.lines()))
         for exp in exps:
@@ -154,7 +159,10 @@ class ExpectationItem(pytest.Item):
         return super().repr_failure(excinfo)
 
     def reportinfo(self):
-        return self.path, self.expectation.line - 1, f"expect {self.expectation}"
+        from .scenario.types import ORIGIN_LINE
+        line = self.expectation.line
+        # a line of a base file stands for that file's line (in exp.where), not this one's
+        return self.path, (line - 1 if line < ORIGIN_LINE else None), f"expect {self.expectation}"
 
 
 # ---------------------------------------------------------------------------------------

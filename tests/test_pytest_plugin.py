@@ -156,6 +156,27 @@ def test_a_failed_run_fails_every_item_but_those_on_the_failure(tmp_path):
     assert "the run failed (" in r.stdout and "deliberate failure" in r.stdout
 
 
+def test_an_expect_section_in_a_base_file_is_collected_with_its_own_lines(tmp_path):
+    """test_worn.yaml has no expect: of its own; its base (demo + EXPECT, a bound too
+    tight) has. The items are test_worn.yaml's, run on the composed scenario (its own
+    name), and a failure names the base file's line that set the bound."""
+    d = demo_dir(tmp_path, name="base.yaml", expect=EXPECT.replace("below: 0.05", "below: 0.001"))
+    (d / "test_worn.yaml").write_text("base: base.yaml\nname: worn\n")
+    keep = tmp_path / "keep"
+    r = pytest_in(d, "-v", "--cosim-keep-runs", keep)
+    assert r.returncode == 1, r.stdout + r.stderr
+    for key, outcome in (("best_error", "FAILED"), ("n_trials", "PASSED"),
+                         ("stopped_because", "PASSED")):
+        assert f"test_worn.yaml::{key} {outcome}" in r.stdout, r.stdout
+    line = (d / "base.yaml").read_text().splitlines().index(
+        "  best_error: {below: 0.001}     # summary.json key, SI units") + 1
+    assert f"base.yaml:{line}: expect.best_error" in r.stdout, r.stdout
+    (run,) = [p for p in keep.iterdir() if p.is_dir()]
+    man = json.loads((run / "manifest.json").read_text())
+    assert man["scenario"] == "worn"                     # the derived file's run, not the base's
+    assert Path(man["scenario_file"]).name == "test_worn.yaml"
+
+
 def test_one_run_per_scenario_under_xdist(tmp_path):
     pytest.importorskip("xdist", reason="pytest-xdist is in the test extra")
     d = demo_dir(tmp_path)

@@ -45,6 +45,7 @@ from pathlib import Path
 import yaml
 
 from .spec import Problems, Spec, closest, join, line_of, plain, valid_list
+from .types import place
 
 #: comparator key -> (test, symbol); ``equals`` is equality (numbers: exact)
 COMPARATORS = {
@@ -165,7 +166,7 @@ class Expectation:
 
     @property
     def where(self) -> str:
-        return f"{self.file}:{self.line}: expect.{self.key}"
+        return f"{place(self.file, self.line)}: expect.{self.key}"   # a base file's line too
 
     def check(self, data) -> Outcome:
         """Check against ``data`` (a summary mapping, or a :class:`RunData`)."""
