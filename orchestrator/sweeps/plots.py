@@ -12,9 +12,14 @@
   reduction) as a table; a ``paper`` column from the scenario's
   ``report: {sweep: {paper: {metric: text}}}`` where given.
 
-Bands are percentiles of the finished variants (``numpy.nanpercentile``,
-linear interpolation); with fewer than 3 variants in a group the band is
-their range.
+Bands are percentiles of the finished variants (``studies.common.band``:
+``numpy.percentile`` of the finite values, linear interpolation; so with 2
+variants in a group the band is 5 % and 95 % of the way between them, not
+their range).
+
+An axis whose values are mappings or lists (a whole parameter block, a
+member list) groups and labels its variants by each value's JSON text
+(sorted keys): unhashable values cannot be group keys themselves.
 """
 from __future__ import annotations
 
@@ -33,11 +38,17 @@ def _numeric(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
+def _level(x):
+    """An axis value as a group key: itself, or for a mapping or a list (unhashable) its
+    JSON text with sorted keys, stable over runs and equal for equal values."""
+    return json.dumps(x, sort_keys=True) if isinstance(x, (dict, list)) else x
+
+
 def _groups(doc: dict, done: list) -> dict:
     keys = [a["key"] for a in doc["axes"] if a["kind"] != "seeds"]
     out: dict = {}
     for v in done:
-        out.setdefault(tuple(v["values"].get(k) for k in keys), []).append(v)
+        out.setdefault(tuple(_level(v["values"].get(k)) for k in keys), []).append(v)
     return out
 
 
@@ -75,7 +86,7 @@ def _metric_figures(doc, done, plots: Path) -> list[Path]:
     files = []
     for ax in doc["axes"]:
         key = ax["key"]
-        xs_all = [v["values"][key] for v in done]
+        xs_all = [_level(v["values"][key]) for v in done]
         numeric = all(_numeric(x) for x in xs_all)
         levels = sorted(set(xs_all), key=lambda x: (not _numeric(x), x if _numeric(x) else str(x)))
         pos = {x: (x if numeric else i) for i, x in enumerate(levels)}
@@ -84,7 +95,7 @@ def _metric_figures(doc, done, plots: Path) -> list[Path]:
             a.plot([pos[x] for x in xs_all], [v["metrics"].get(m) if _numeric(
                 v["metrics"].get(m)) else np.nan for v in done], ".", color="0.55", ms=5,
                 label="variants")
-            stats = [band(v["metrics"].get(m) for v in done if v["values"][key] == x)
+            stats = [band(v["metrics"].get(m) for v, vx in zip(done, xs_all) if vx == x)
                      for x in levels]
             px = [pos[x] for x in levels]
             a.fill_between(px, [s[1] for s in stats], [s[2] for s in stats], alpha=0.25,
@@ -156,7 +167,7 @@ def _report(doc, done, out: Path) -> Path:
     lines = [f"# Sweep of {doc['scenario']}: {doc['n_variants']} variants", "",
              f"{c.get('done', 0)} done, {c.get('failed', 0)} failed, {c.get('pending', 0)} "
              f"not run; wall time {doc.get('wall_time_s', 0):.0f} s. Axes:", ""]
-    lines += [f"- `{a['key']}` ({a['kind']}{', ' + a['unit'] if a.get('unit') else ''}): {', '.join(_fmt(x) if _numeric(x) else str(x) for x in a['values'][:10])}"
+    lines += [f"- `{a['key']}` ({a['kind']}{', ' + a['unit'] if a.get('unit') else ''}): {', '.join(_fmt(x) if _numeric(x) else str(_level(x)) for x in a['values'][:10])}"
               + (" ..." if len(a["values"]) > 10 else "") for a in doc["axes"]]
     if doc.get("overrides"):
         lines += ["", "Overrides: " + "; ".join(f"{o} " + ", ".join(f"{k}={v}" for k, v in d.items())
