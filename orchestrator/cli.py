@@ -456,6 +456,18 @@ def _run_sweep(a, scen, sweep, out: Path) -> int:
     except OSError as e:             # a scheduler address that does not answer
         _err(f"--scheduler {a.scheduler}: {e}")
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        # sweep.json has the finished variants (run_sweep wrote it): their figures and a
+        # report that counts the missing ones, then the interrupt's own exit
+        try:
+            files = write_plots(out)
+            if not a.quiet:
+                print(f"interrupted: figures and report.md of the finished variants: "
+                      f"{files[-1]}", file=sys.stderr)
+        except Exception as e:  # noqa: BLE001 - the interrupt, not a plot, decides the exit
+            _err(f"interrupted; the partial report could not be written: "
+                 f"{type(e).__name__}: {e}")
+        raise
     for p in write_plots(out):
         if not a.quiet:
             print(p, file=sys.stderr)

@@ -119,8 +119,8 @@ def test_sweep_on_two_workers_faults_stay_with_their_variant(two_worker_sweep, t
 
 
 def test_interrupted_then_resumed_on_one_worker_equals_uninterrupted(two_worker_sweep, tmp_path):
-    """Ctrl-C after the first variant, then --resume on an existing cluster (--scheduler);
-    the same values as the 2-worker sweep's good variants, so the same ids, and
+    """Ctrl-C after the first variant (exit 130, the finished variant's figures and a
+    partial report written), then --resume on an existing cluster (--scheduler); the same values as the 2-worker sweep's good variants, so the same ids, and
     bit-identical results."""
     _, _, out2, _ = two_worker_sweep
     p = scenario(tmp_path, "sweep.yaml", f"  zip:\n    {K}: [1.5, 3.0]\n    {ARMED}: [0, 0]\n")
@@ -149,6 +149,11 @@ def test_interrupted_then_resumed_on_one_worker_equals_uninterrupted(two_worker_
     assert f"cosim run --resume {out}" in err
     counts = json.loads((out / "sweep.json").read_text())["counts"]
     assert counts["done"] == 1, counts                  # the finished one is kept
+    # the finished variant's figures and a report that says one is missing
+    report = (out / "report.md").read_text()
+    assert "**Partial:** 1 of 2 variants are missing" in report, report
+    assert f"cosim run --resume {out}` runs the missing ones" in report
+    assert (out / "plots" / f"best_error__vs__{K}.png").is_file()
     # resumed on an existing cluster (--scheduler), as on a real one
     from distributed import LocalCluster
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
@@ -159,6 +164,7 @@ def test_interrupted_then_resumed_on_one_worker_equals_uninterrupted(two_worker_
     assert r.returncode == 0, r.stderr
     doc = json.loads((out / "sweep.json").read_text())
     assert doc["counts"] == {"done": 2, "failed": 0, "pending": 0}
+    assert "Partial" not in (out / "report.md").read_text()       # rewritten, complete
     for v in doc["variants"]:
         assert_identical(trial_data(out / "variants" / v["id"]),
                          trial_data(out2 / "variants" / v["id"]))

@@ -167,6 +167,12 @@ def _report(doc, done, out: Path) -> Path:
     lines = [f"# Sweep of {doc['scenario']}: {doc['n_variants']} variants", "",
              f"{c.get('done', 0)} done, {c.get('failed', 0)} failed, {c.get('pending', 0)} "
              f"not run; wall time {doc.get('wall_time_s', 0):.0f} s. Axes:", ""]
+    if c.get("pending", 0):
+        # an interrupted sweep (or one still running): say so before any number
+        lines[2:2] = [f"**Partial:** {c['pending']} of {doc['n_variants']} variants are "
+                      f"missing (not run, or interrupted); the numbers below are over the "
+                      f"{c.get('done', 0)} finished. `cosim run --resume "
+                      f"{out}` runs the missing ones.", ""]
     lines += [f"- `{a['key']}` ({a['kind']}{', ' + a['unit'] if a.get('unit') else ''}): {', '.join(_fmt(x) if _numeric(x) else str(_level(x)) for x in a['values'][:10])}"
               + (" ..." if len(a["values"]) > 10 else "") for a in doc["axes"]]
     if doc.get("overrides"):
