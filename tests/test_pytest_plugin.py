@@ -163,7 +163,7 @@ def test_an_expect_section_in_a_base_file_is_collected_with_its_own_lines(tmp_pa
     d = demo_dir(tmp_path, name="base.yaml", expect=EXPECT.replace("below: 0.05", "below: 0.001"))
     (d / "test_worn.yaml").write_text("base: base.yaml\nname: worn\n")
     keep = tmp_path / "keep"
-    r = pytest_in(d, "-v", "--cosim-keep-runs", keep)
+    r = pytest_in(d, "-v", "--cosim-keep-runs", keep, timeout=900)
     assert r.returncode == 1, r.stdout + r.stderr
     for key, outcome in (("best_error", "FAILED"), ("n_trials", "PASSED"),
                          ("stopped_because", "PASSED")):

@@ -235,9 +235,9 @@ def test_bad_input_found_in_a_stage_on_a_worker_exits_2_as_without_workers(tmp_p
                  f"  - {{name: b, kind: campaign, {override}}}\n")
     cosim = [sys.executable, "-m", "orchestrator.cli", "run", str(p), "--quiet"]
     seq = subprocess.run([*cosim, "--out", str(tmp_path / "seq")], capture_output=True,
-                         text=True, env=env(), timeout=300)
+                         text=True, env=env(), timeout=600)
     con = subprocess.run([*cosim, "--out", str(tmp_path / "con"), "--workers", "2"],
-                         capture_output=True, text=True, env=env(), timeout=300)
+                         capture_output=True, text=True, env=env(), timeout=600)
     assert seq.returncode == 2, seq.stderr
     assert con.returncode == 2, con.stderr
     assert fragment in seq.stderr

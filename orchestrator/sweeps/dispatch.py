@@ -69,8 +69,8 @@ def run_variant(scenario_file: str, layers: list, vid: str, values: dict, out: s
         ``id``, ``status`` (``done`` / ``failed``), ``message``, ``metrics``,
         ``curves``, ``arrays``, ``wall_time_s``, ``cpu_time_s`` (this process's CPU time:
         against the wall time it shows how much a loaded machine slowed the variant),
-        ``worker``; also written to
-        ``variant.json``.
+        ``worker``, ``started_at`` / ``ended_at`` (epoch s); also written to
+        ``variant.json`` (sweep.json keeps the keys of ``results._RESULT_KEYS``).
     """
     from ..campaigns.campaign import run_study
     from ..campaigns.progress import Progress
@@ -85,7 +85,7 @@ def run_variant(scenario_file: str, layers: list, vid: str, values: dict, out: s
         state = json.loads(state_file.read_text())
         if state.get("status") == "done":
             return state                             # never recomputed
-    t0, cpu0 = time.monotonic(), time.process_time()
+    t0, cpu0, started_at = time.monotonic(), time.process_time(), time.time()
     worker = f"{socket.gethostname()}:{os.getpid()}"
     with open(vdir / "variant.log", "a", buffering=1) as log:
         log.write(f"{time.strftime('%H:%M:%S')} variant {vid} on {worker}: {values}\n")
@@ -104,6 +104,10 @@ def run_variant(scenario_file: str, layers: list, vid: str, values: dict, out: s
     res = {"id": vid, "values": values, "status": "done" if status == "ok" else "failed",
            "message": message, "wall_time_s": time.monotonic() - t0,
            "cpu_time_s": time.process_time() - cpu0, "worker": worker,
+           # epoch s, comparable between the processes of one machine: when this worker
+           # was busy with the variant (bench/bench_sweep.py splits the rest of a
+           # worker's time into its start, dispatch gaps and idle tail)
+           "started_at": started_at, "ended_at": time.time(),
            **variant_metrics(vdir)}
     write_json(state_file, res)
     return res
@@ -178,6 +182,28 @@ class SweepOutcome:
     start_s: float = 0.0
 
 
+#: what a forkserver imports once, before it forks the workers: Dask's own list
+#: (distributed.utils.get_mp_context) and what WarmUp imports on a worker (the engine,
+#: the campaign code, every study module: about 5 CPU-s per spawned worker on this
+#: machine, 1 s of it ``import distributed``)
+FORKSERVER_PRELOAD = ["distributed", "dask", "numpy", "scipy", "fmpy",
+                      "orchestrator.sweeps.preload"]
+
+
+def _forkserver_preload() -> None:
+    """With ``distributed.worker.multiprocessing-method: forkserver`` (Dask's config key;
+    ``DASK_DISTRIBUTED__WORKER__MULTIPROCESSING_METHOD=forkserver``), let the forkserver
+    import :data:`FORKSERVER_PRELOAD` once, so every worker starts as a fork with them
+    loaded instead of a fresh interpreter importing them (spawn, Dask's default)."""
+    import dask
+    if dask.config.get("distributed.worker.multiprocessing-method") != "forkserver":
+        return
+    import multiprocessing
+    from distributed.utils import get_mp_context
+    get_mp_context()                 # Dask sets its preload list once; ours replaces it
+    multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
+
+
 @contextlib.contextmanager
 def dask_client(workers: int | None = None, scheduler: str | None = None):
     """A Dask client: of an existing scheduler, or of an embedded LocalCluster.
@@ -186,7 +212,9 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
     count), one thread each (the FMUs and the engine are not shared between
     threads), no dashboard. A task whose worker dies is retried once
     (``allowed-failures: 1``); on an existing cluster that is its scheduler's
-    setting.
+    setting. Its workers are spawned (Dask's default); with Dask's
+    ``distributed.worker.multiprocessing-method: forkserver`` they are forked
+    from a server that imported the orchestrator once (:func:`_forkserver_preload`).
     """
     import dask
     from distributed import Client, LocalCluster
@@ -199,6 +227,7 @@ def dask_client(workers: int | None = None, scheduler: str | None = None):
             finally:
                 client.close()
             return
+        _forkserver_preload()
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
                                processes=True, dashboard_address=None,
                                silence_logs=logging.ERROR)
