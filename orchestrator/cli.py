@@ -458,7 +458,11 @@ def _run_sweep(a, scen, sweep, out: Path) -> int:
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         # sweep.json has the finished variants (run_sweep wrote it): their figures and a
-        # report that counts the missing ones, then the interrupt's own exit
+        # report that counts the missing ones, then the interrupt's own exit. The cluster
+        # is closed first (run_sweep's own is; an early one here, closing twice is a
+        # no-op), so that its workers do not compete with the figures for the cores
+        if getattr(a, "_early", None) is not None:
+            a._early.close()
         try:
             files = write_plots(out)
             if not a.quiet:

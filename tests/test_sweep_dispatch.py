@@ -144,7 +144,9 @@ def test_interrupted_then_resumed_on_one_worker_equals_uninterrupted(two_worker_
             break
         time.sleep(0.05)
     proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
+    # it writes the finished variant's figures before it exits (matplotlib: seconds on
+    # an idle core, minutes on a machine at load 11, where 120 s timed out)
+    _, err = proc.communicate(timeout=600)
     assert proc.returncode == 130, err
     assert f"cosim run --resume {out}" in err
     counts = json.loads((out / "sweep.json").read_text())["counts"]
