@@ -70,3 +70,16 @@ def meet_stage(ctx) -> dict:
     if fail and Path(fail).is_file():
         raise RuntimeError(f"failing as asked ({fail} exists)")
     return {"tables": {}}
+
+
+from orchestrator.campaigns.blocks import PTypeIlc  # noqa: E402
+from orchestrator.scenario.registry import register_block  # noqa: E402
+
+
+@register_block("graph_test_law_ilc")
+class GraphTestLawIlc(PTypeIlc):
+    """``p_type_ilc`` taking ``store_error`` (set by compare_laws), for the
+    compare_laws stage on the demo joint (tests/test_compare_laws.py)."""
+
+    name = "graph_test_law_ilc"
+    settings_keys = {**PTypeIlc.settings_keys, "store_error": ""}

@@ -318,6 +318,10 @@ class StageContext:
     outputs: dict
     progress: Progress
     resume: bool = False
+    #: the one part of the stage to run (a concurrent study's node), or None: all of it
+    part: str | None = None
+    #: part name -> its result, computed by the part nodes (a concurrent study's join)
+    part_results: dict | None = None
 
     @property
     def settings(self) -> dict:
@@ -361,7 +365,8 @@ def stage_done(rd: RunDir) -> bool:
 
 
 def run_stage(st: StageSpec, out: Path, outputs: dict, *, resume: bool = False,
-              progress: Progress | None = None) -> StageRun:
+              progress: Progress | None = None, part: str | None = None,
+              part_results: dict | None = None) -> StageRun:
     """Run one stage of a study into ``out/<stage name>/``.
 
     Parameters
@@ -373,11 +378,30 @@ def run_stage(st: StageSpec, out: Path, outputs: dict, *, resume: bool = False,
     outputs : dict
         Stage name -> outputs of the stages it may read (:func:`run_study`
         passes those it depends on, :mod:`orchestrator.campaigns.stage_graph`).
+    part : str, optional
+        Run only this part of a stage kind registered with ``parts``: the
+        returned outputs are the part's result; nothing of the stage itself
+        (summary, outputs files) is written.
+    part_results : dict, optional
+        Part name -> the :class:`StageRun` fields of each part run before
+        (``status``, ``message``, ``outputs``): the stage joins them. A failed
+        part fails the stage with its message.
     """
     progress = progress or Progress(quiet=True)
     t0 = time.monotonic()
     rd = RunDir(Path(out) / st.name)
-    ctx = StageContext(st, st.scenario, rd, outputs, progress, resume)
+    ctx = StageContext(st, st.scenario, rd, outputs, progress, resume, part,
+                       None if part_results is None
+                       else {k: v["outputs"] for k, v in part_results.items()})
+    if part is not None:
+        rd.create()
+        try:
+            res = registry.STAGES[st.kind](ctx) or {}
+        except (KeyboardInterrupt, SystemExit):
+            raise
+        except Exception as e:  # noqa: BLE001 - the part fails, its stage reports it
+            return StageRun("failed", _failure_message(e), {}, time.monotonic() - t0)
+        return StageRun("ok", "", res, time.monotonic() - t0)
     tables = ctx.tables_from_earlier()
     if st.kind in ("campaign", "trial"):
         r = run_campaign(st.scenario if st.kind == "campaign" else _single(st.scenario), rd,
@@ -387,15 +411,17 @@ def run_stage(st: StageSpec, out: Path, outputs: dict, *, resume: bool = False,
                         time.monotonic() - t0)
     rd.create()
     fn = registry.STAGES[st.kind]
+    bad = [(k, v) for k, v in (part_results or {}).items() if v["status"] != "ok"]
     try:
-        res = fn(ctx) or {}
-        status, message = "ok", ""
+        if bad:        # as the sequential stage, which stops at the part that raised
+            res, status, message = {}, "failed", bad[0][1]["message"]
+        else:
+            res = fn(ctx) or {}
+            status, message = "ok", ""
     except (KeyboardInterrupt, SystemExit):
         raise
     except Exception as e:  # noqa: BLE001 - reported as a failed stage
-        from ..units.protocol import UnitError
-        res, status = {}, "failed"
-        message = str(e) if isinstance(e, UnitError) else f"{type(e).__name__}: {e}"
+        res, status, message = {}, "failed", _failure_message(e)
     _save_outputs(rd, res)
     s = rd.summary() or {}
     s.setdefault("scenario", st.scenario.name)
@@ -407,6 +433,11 @@ def run_stage(st: StageSpec, out: Path, outputs: dict, *, resume: bool = False,
     s.setdefault("wall_time_s", time.monotonic() - t0)
     rd.write_summary(s)
     return StageRun(status, message, res, time.monotonic() - t0)
+
+
+def _failure_message(e: Exception) -> str:
+    from ..units.protocol import UnitError
+    return str(e) if isinstance(e, UnitError) else f"{type(e).__name__}: {e}"
 
 
 def study_head(scenario: Scenario) -> dict:

@@ -16,6 +16,11 @@ stage: it runs after all of them, as in a sequential study. Only earlier
 stages count, so the graph is acyclic and the scenario's order is always
 one valid order. Stages that do not depend on each other may run at the
 same time (:mod:`orchestrator.sweeps.stages`).
+
+A stage kind registered with ``parts`` (``compare_laws``: one part per law)
+has its parts as nodes of their own in :func:`node_graph`: each part reads
+what its stage reads, and the stage itself (the join: table, figure) runs
+after all its parts.
 """
 from __future__ import annotations
 
@@ -99,3 +104,37 @@ def ancestors(graph: dict[str, list[str]], name: str) -> list[str]:
 def dependents(graph: dict[str, list[str]], name: str) -> list[str]:
     """Every stage that depends on ``name``, directly or through others, in study order."""
     return [n for n in graph if name in ancestors(graph, n)]
+
+
+def stage_parts(st: StageSpec) -> list[str]:
+    """Names of the independent parts of ``st`` (its kind's ``parts``), or []."""
+    if st.kind in CAMPAIGN_KINDS:
+        return []
+    registry.lookup(registry.STAGES, st.kind)
+    fn = registry.STAGE_PARTS.get(st.kind)
+    return list(fn(st)) if fn is not None else []
+
+
+def part_node(stage: str, part: str) -> str:
+    """The node name of part ``part`` of stage ``stage``."""
+    return f"{stage}/{part}"
+
+
+def node_graph(scenario: Scenario) -> dict[str, list[str]]:
+    """:func:`stage_graph` with every stage's parts as nodes (``stage/part``).
+
+    A part depends on the stages its stage reads; the stage on those and on
+    its own parts. Study order kept, each stage's parts just before it.
+
+    >>> # properties -> compare (laws ql, gradient) gives {'properties': [],
+    >>> #  'compare/ql': ['properties'], 'compare/gradient': ['properties'],
+    >>> #  'compare': ['properties', 'compare/ql', 'compare/gradient']}
+    """
+    graph = stage_graph(scenario)
+    out: dict[str, list[str]] = {}
+    for st in scenario.stages:
+        parts = [part_node(st.name, p) for p in stage_parts(st)]
+        for p in parts:
+            out[p] = list(graph[st.name])
+        out[st.name] = list(graph[st.name]) + parts
+    return out

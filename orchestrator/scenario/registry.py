@@ -69,6 +69,9 @@ REPORT_STAGES: set[str] = set()
 #: stage kind -> the settings naming the stages it reads -> their default stage (or None);
 #: a kind not listed here depends on every earlier stage
 STAGE_READS: dict[str, dict[str, str | None]] = {}
+#: stage kind -> function(StageSpec) -> names of the stage's independent parts (see
+#: :func:`register_stage`)
+STAGE_PARTS: dict[str, object] = {}
 #: modules of orchestrator.studies that failed to import: name -> error text
 IMPORT_ERRORS: dict[str, str] = {}
 _discovered = False
@@ -123,7 +126,8 @@ def register_block(name: str):
     return deco
 
 
-def register_stage(name: str, *, report: bool = False, reads: dict | None = None):
+def register_stage(name: str, *, report: bool = False, reads: dict | None = None,
+                   parts=None):
     """Function decorator: register a stage procedure under ``name``.
 
     ``report=True``: it only reads the other stages' run directories and
@@ -134,9 +138,18 @@ def register_stage(name: str, *, report: bool = False, reads: dict | None = None
     (keys ending in ``_from`` in nested settings, such as a block's
     ``models_from``, are found without being listed); None: it may read any
     earlier stage.
+    ``parts``: function(StageSpec) -> list of names of pieces of the stage that
+    do not depend on each other (the laws of ``compare_laws``). A concurrent
+    study runs each piece as a node of its own (``ctx.part`` is its name: the
+    procedure runs that piece alone and returns its result, picklable) and then
+    the stage once more with ``ctx.part_results`` (name -> result) to join
+    them; a sequential study runs the stage once, ``ctx.part`` None, and the
+    procedure runs every piece itself (:mod:`orchestrator.sweeps.stages`).
     """
     def deco(fn):
         STAGES[name] = fn
+        if parts is not None:
+            STAGE_PARTS[name] = parts
         if report:
             REPORT_STAGES.add(name)
         if reads is not None and not report:

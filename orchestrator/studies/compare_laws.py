@@ -22,6 +22,14 @@ the stage writes ``compare_laws.json``, ``compare_laws.md`` (the table) and
 ``plots/compare_laws.png`` (learning curves on one axis; the learned error
 at the worst channel in each variant's last trial). The block stores that
 error as the derived signal ``ilc.eps`` (``store_error: true``, set here).
+
+Each law is a part of the stage (``register_stage(parts=...)``): a study run
+with ``--workers N`` runs the laws as nodes of the stage graph, at the same
+time, each from the outputs of the stages it reads (the identified models,
+computed once), and the table and figure as the node after them; the
+sequential study runs them one after another here. Each law's campaign is
+the same function of the same inputs either way, so the results are
+bit-identical (``tests/test_compare_laws.py``).
 """
 from __future__ import annotations
 
@@ -61,12 +69,39 @@ def _variants(ctx, s):
     return block, out
 
 
-@register_stage("compare_laws", reads={})
-def compare_laws_stage(ctx) -> dict:
-    """Run one campaign per law (see the module docstring); returns the table rows."""
+def law_names(st) -> list[str]:
+    """The laws of a compare_laws stage, the stage's parts; [] when ``laws`` is not
+    a list of unique names (the stage then runs as one piece and reports the error)."""
+    laws = (st.settings or {}).get("laws")
+    if not isinstance(laws, list):
+        return []
+    names = [str(v.get("name", "")) if isinstance(v, dict) else "" for v in laws]
+    ok = all(n and "/" not in n for n in names) and len(set(names)) == len(names)
+    return names if ok else []
+
+
+def _run_law(ctx, block: str, name: str, settings: dict, max_trials: int, stop: str) -> dict:
+    """One law's campaign into ``<stage>/<name>/``: ``{status, message, summary}``."""
     from orchestrator.campaigns.campaign import run_campaign
-    from orchestrator.campaigns.rundir import RunDir, write_json
+    from orchestrator.campaigns.rundir import RunDir
     from orchestrator.scenario.types import BlockSpec, CampaignSpec
+    scen = copy.copy(ctx.scenario)
+    scen.campaign = CampaignSpec(ctx.stage.loc, max_trials, stop, None,
+                                 [BlockSpec(block, ctx.stage.loc, settings)])
+    ctx.progress.message(f"compare_laws: {name}")
+    r = run_campaign(scen, RunDir(ctx.rundir.path / name), initial_tables=ctx.tables_from_earlier(),
+                     outputs=ctx.outputs, progress=ctx.progress, stage=f"{ctx.stage.name}/{name}")
+    return {"status": r.status, "message": r.message, "summary": r.summary}
+
+
+@register_stage("compare_laws", reads={}, parts=law_names)
+def compare_laws_stage(ctx) -> dict:
+    """Run one campaign per law (see the module docstring); returns the table rows.
+
+    With ``ctx.part`` (a concurrent study's node) it runs that law alone and
+    returns its :func:`_run_law` result; with ``ctx.part_results`` it uses
+    those instead of running the laws."""
+    from orchestrator.campaigns.rundir import RunDir, write_json
     t0 = time.monotonic()
     s = stage_settings(ctx, KEYS)
     block, variants = _variants(ctx, s)
@@ -76,16 +111,14 @@ def compare_laws_stage(ctx) -> dict:
         raise ValueError(f"{ctx.scenario.path}: stages[{ctx.stage.name}].settings.stop: "
                          f"max-trials or error-increased, got {stop!r}")
     k = int(s.get("after_k", 5))
+    if ctx.part is not None:
+        return _run_law(ctx, block, ctx.part, dict(variants)[ctx.part], max_trials, stop)
+    done = ctx.part_results or {}
     rows, curves, worst = [], {}, {}
     for name, settings in variants:
-        scen = copy.copy(ctx.scenario)
-        scen.campaign = CampaignSpec(ctx.stage.loc, max_trials, stop, None,
-                                     [BlockSpec(block, ctx.stage.loc, settings)])
-        ctx.progress.message(f"compare_laws: {name}")
+        r = done[name] if name in done else _run_law(ctx, block, name, settings, max_trials, stop)
         rd = RunDir(ctx.rundir.path / name)
-        r = run_campaign(scen, rd, initial_tables=ctx.tables_from_earlier(), outputs=ctx.outputs,
-                         progress=ctx.progress, stage=f"{ctx.stage.name}/{name}")
-        summ = r.summary
+        summ = r["summary"]
         errs = [t.get("error") for t in summ["trials"]]
         curves[name] = errs
         upd = [t["update_s"] for t in summ["trials"] if "update_s" in t]
@@ -93,7 +126,7 @@ def compare_laws_stage(ctx) -> dict:
         ratios = [t.get("model_error_ratio") for t in summ["trials"] if t.get("model_error_ratio")]
         n_tr = len(errs)
         rows.append({
-            "law": name, "status": r.status, "trials": n_tr, "stopped_because": summ.get("stopped_because"),
+            "law": name, "status": r["status"], "trials": n_tr, "stopped_because": summ.get("stopped_because"),
             "error_0": errs[0] if errs else None,
             f"error_after_{k}": errs[k] if len(errs) > k else None,
             "final_error": errs[-1] if errs else None,
@@ -104,8 +137,8 @@ def compare_laws_stage(ctx) -> dict:
             "model_error_ratio_max": (max(max(v.values()) for v in ratios) if ratios else None),
         })
         worst[name] = _worst_channel(rd, summ)
-        if r.status != "ok":
-            ctx.progress.message(f"compare_laws: {name} failed: {r.message}")
+        if r["status"] != "ok":
+            ctx.progress.message(f"compare_laws: {name} failed: {r['message']}")
     write_json(ctx.rundir.path / "compare_laws.json", {"block": block, "after_k": k, "rows": rows,
                                                        "curves": curves})
     (ctx.rundir.path / "compare_laws.md").write_text(table_markdown(rows, k))

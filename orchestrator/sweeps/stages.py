@@ -12,6 +12,12 @@ outputs of the stages it depends on (Dask moves them from the worker that
 made them, pickled: arrays arrive bit for bit), so its results equal the
 sequential run's.
 
+A stage whose kind has parts (``compare_laws``: one campaign per law) is
+split into nodes (:func:`orchestrator.campaigns.stage_graph.node_graph`):
+each part is sent on its own once the stages its stage reads are done (the
+identified models are computed once and passed as data), and the stage
+itself (the table and figure) after all its parts, given their results.
+
 Faults and interruption, as in a sequential study:
 
 * a stage that fails (its message, ``failed`` in ``study.json``): the
@@ -42,14 +48,15 @@ from ..campaigns.campaign import (_load_outputs, run_stage, stage_done, stage_en
                                   study_head, study_outcome)
 from ..campaigns.progress import Progress
 from ..campaigns.rundir import RunDir, write_json
-from ..campaigns.stage_graph import ancestors, stage_graph
+from ..campaigns.stage_graph import ancestors, node_graph, part_node, stage_graph, stage_parts
 from .dispatch import WarmUp, dask_client, fmu_files
 
 #: lines of a dead worker's stage.log quoted in the failure message
 LOG_TAIL = 12
 
 
-def stage_task(scenario, name: str, out: str, resume: bool, deps: dict) -> dict:
+def stage_task(scenario, name: str, out: str, resume: bool, deps: dict, part: str | None = None,
+               parts: dict | None = None) -> dict:
     """Run stage ``name`` of ``scenario`` into ``out/<name>/`` (on a worker).
 
     Parameters
@@ -59,6 +66,10 @@ def stage_task(scenario, name: str, out: str, resume: bool, deps: dict) -> dict:
     deps : dict
         Stage name -> ``{"outputs": ...}`` of every stage it depends on
         (Dask futures, resolved to their results on this worker).
+    part : str, optional
+        Run only this part of the stage (its log: ``out/<name>/stage.<part>.log``).
+    parts : dict, optional
+        Part name -> what :func:`stage_task` returned for it: the stage joins them.
 
     Returns
     -------
@@ -77,11 +88,13 @@ def stage_task(scenario, name: str, out: str, resume: bool, deps: dict) -> dict:
     sdir = Path(out) / name
     sdir.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    with open(sdir / "stage.log", "a", buffering=1) as log:
-        log.write(f"{time.strftime('%H:%M:%S')} stage {name} ({st.kind})\n")
+    what = name if part is None else part_node(name, part)
+    with open(sdir / ("stage.log" if part is None else f"stage.{part}.log"), "a", buffering=1) as log:
+        log.write(f"{time.strftime('%H:%M:%S')} stage {what} ({st.kind})\n")
         try:
             r = run_stage(st, Path(out), {d: v["outputs"] for d, v in deps.items()},
-                          resume=resume, progress=Progress(stream=log))
+                          resume=resume, progress=Progress(stream=log), part=part,
+                          part_results=parts)
             res = {"status": r.status, "message": r.message, "outputs": r.outputs,
                    "wall_time_s": r.wall_time_s}
         except Exception as e:  # noqa: BLE001 - sent to the parent, which raises it
@@ -95,12 +108,12 @@ def stage_task(scenario, name: str, out: str, resume: bool, deps: dict) -> dict:
             e.add_note(f"raised on a Dask worker in stage '{name}':\n{tb.rstrip()}")
             res = {"status": "failed", "message": f"{type(e).__name__}: {e}", "outputs": {},
                    "wall_time_s": time.monotonic() - t0, "raised": e}
-        log.write(f"{time.strftime('%H:%M:%S')} stage {name}: {res['status']} {res['message']}\n")
+        log.write(f"{time.strftime('%H:%M:%S')} stage {what}: {res['status']} {res['message']}\n")
     return res
 
 
-def _log_tail(out: Path, name: str, n: int = LOG_TAIL) -> str:
-    p = out / name / "stage.log"
+def _log_tail(out: Path, name: str, n: int = LOG_TAIL, part: str | None = None) -> str:
+    p = out / name / ("stage.log" if part is None else f"stage.{part}.log")
     if not p.is_file():
         return "  (the stage wrote no log)"
     return "\n".join("    " + s for s in p.read_text(errors="replace").splitlines()[-n:])
@@ -148,6 +161,10 @@ def run_study_concurrent(scenario, out, *, resume: bool = False, workers: int | 
     graph = stage_graph(scenario)
     stages = {st.name: st for st in scenario.stages}
     order = list(stages)
+    nodes = node_graph(scenario)                 # the stages and their parts, study order
+    part_of = {part_node(st.name, p): (st.name, p) for st in scenario.stages
+               for p in stage_parts(st)}
+    part_done: dict[str, object] = {}            # part node -> its result (a future or a dict)
     head = study_head(scenario)
     t0 = time.monotonic()
     if not (resume and (out / "study.json").is_file()):
@@ -176,8 +193,26 @@ def run_study_concurrent(scenario, out, *, resume: bool = False, workers: int | 
         raised: list[BaseException] = []         # what escaped a stage's run_stage
         ac = as_completed()
 
+        def ready(name):
+            return all(d in entries and entries[d]["status"] in ("ok", "done")
+                       for d in graph[name])
+
         def dispatch():
-            for name in order:
+            for node in nodes:
+                if node in part_of:               # a part: when its stage's reads are done
+                    name, part = part_of[node]
+                    if (name in entries or node in running or node in part_done
+                            or not ready(name)):
+                        continue
+                    f = client.submit(stage_task, scen_f, name, str(out.resolve()), resume,
+                                      {d: results[d] for d in ancestors(graph, name)},
+                                      part, key=f"stage-{node}", pure=False)
+                    running[node] = f
+                    ac.add(f)
+                    progress.message(f"stage {order.index(name) + 1}/{len(order)} {name}, "
+                                     f"part {part}: sent to the cluster")
+                    continue
+                name = node
                 if name in entries or name in running:
                     continue
                 deps = ancestors(graph, name)
@@ -188,11 +223,11 @@ def run_study_concurrent(scenario, out, *, resume: bool = False, workers: int | 
                         f"depends on stage '{failed[bad]}', which failed"))
                     progress.message(f"stage {name}: skipped (depends on '{failed[bad]}', "
                                      f"which failed)")
-                elif all(d in entries and entries[d]["status"] in ("ok", "done")
-                         for d in graph[name]):
+                elif ready(name) and all(p in part_done for p in nodes[name] if p in part_of):
+                    mine = {part_of[p][1]: part_done[p] for p in nodes[name] if p in part_of}
                     f = client.submit(stage_task, scen_f, name, str(out.resolve()), resume,
-                                      {d: results[d] for d in deps}, key=f"stage-{name}",
-                                      pure=False)
+                                      {d: results[d] for d in deps}, None, mine or None,
+                                      key=f"stage-{name}", pure=False)
                     running[name] = f
                     ac.add(f)
                     progress.message(f"stage {order.index(name) + 1}/{len(order)} {name} "
@@ -203,19 +238,27 @@ def run_study_concurrent(scenario, out, *, resume: bool = False, workers: int | 
             dispatch()
             write()
             for f in ac:
-                name = next(n for n, g in running.items() if g.key == f.key)
+                node = next(n for n, g in running.items() if g.key == f.key)
+                name, part = part_of.get(node, (node, None))
                 try:
                     res = f.result()
                 except KilledWorker as e:
-                    res = {"status": "failed", "wall_time_s": None,
+                    res = {"status": "failed", "wall_time_s": None, "outputs": {},
                            "message": f"the worker running it died, twice (one retry): {e}\n"
-                                      f"  last log lines:\n{_log_tail(out, name)}"}
+                                      f"  last log lines:\n{_log_tail(out, name, part=part)}"}
                 except Exception as e:  # noqa: BLE001 - one stage, recorded failed
-                    res = {"status": "failed", "wall_time_s": None,
+                    res = {"status": "failed", "wall_time_s": None, "outputs": {},
                            "message": f"{type(e).__name__}: {e}"}
                 if "raised" in res:
                     raised.append(res.pop("raised"))
-                del running[name]
+                del running[node]
+                if part is not None:              # its stage joins it (and fails if it failed)
+                    part_done[node] = f if res["status"] == "ok" else res
+                    progress.message(f"stage {name}, part {part}: " + (
+                        f"done in {res['wall_time_s']:.1f} s" if res["status"] == "ok"
+                        else f"FAILED: {res['message'].splitlines()[0]}"))
+                    dispatch()
+                    continue
                 if res["status"] == "ok":
                     results[name] = f
                     progress.message(f"stage {name}: done in {res['wall_time_s']:.1f} s")
