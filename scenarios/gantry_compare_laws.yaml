@@ -101,12 +101,27 @@ stages:
           delay_samples: [-1, 1]
         uncertainty_samples: 3     # 3 x 3 x 3 x 3 = 81 plants
       laws:
-        - name: ql                 # the paper's law, robust Q of section 8.2 (learning to 30 Hz):
-          settings: {law: ql}      #   NOT monotone on the set (worst sigma-bar 2.3 / 2.5), flagged
+        # The paper's law, robust Q of section 8.2 (learning to 30 Hz). Monotone on the
+        # nominal identified models (lifted sigma-bar 0.60 / 0.88 in x / y; paper 0.95, which
+        # the paper computes on the identified model (5) alone, sec. 8.3), NOT on this set
+        # (worst lifted sigma-bar 2.3 / 2.5, so the flag is not an artefact of the H-inf bound):
+        # with one parameter moved alone, x fails at pole frequency -15 % (1.17; it moves the
+        # 7.4 Hz pole pair away from the 8.1 Hz zero pair of model (5) that makes the x
+        # resonance "not so pronounced"), y at half the damping of its 12.8 Hz resonance
+        # (1.73), +25 % gain (1.05) and frequency +15 % (1.03). Our Q (the paper does not give
+        # it) is capped at kappa / |1 - LG| of the nominal model only.
+        - name: ql
+          settings: {law: ql}
         - name: ql_robust          # the same Q design learning up to 3 Hz only: certified on all
           settings:                #   81 plants (the H-inf bound, an upper bound of the lifted
             law: ql                #   sigma-bar for Q/L, is < 1 on every one); a design that
             learn_up_to_hz: 3.0    #   is not is refused here (exit 2, the worst plant named)
+            require_monotone: true
+        - name: ql_5hz             # the same Q design learning up to 5 Hz with gamma 0.5:
+          settings:                #   certified on the set too (require_monotone), learns more
+            law: ql                #   of the square's error than 3 Hz
+            gamma: 0.5
+            learn_up_to_hz: 5.0
             require_monotone: true
         - name: norm_optimal       # J = |e|^2 + w_du |du|^2 on the identified model (5)
           settings: {law: norm_optimal, law_settings: {w_e: 1.0, w_u: 0.0, w_du: 0.05}}

@@ -219,8 +219,31 @@ def test_gantry_compare_laws_set_certifies_ql_robust_and_flags_the_paper_q():
     for ax, v in robust.items():
         assert v["n_plants"] == 81 and v["monotone"], ax
         assert v["worst_frequency_bound"] < 1.0, ax
-    paper = make(variants["ql"]).robust
+    five = make(variants["ql_5hz"])                  # learning to 5 Hz with gamma 0.5: certified too
+    assert variants["ql_5hz"]["require_monotone"] is True and five.gamma == 0.5
+    for ax, v in five.robust.items():
+        assert v["n_plants"] == 81 and v["n_bound_below_1"] == 81 and v["worst_frequency_bound"] < 1.0, ax
+    paper_block = make(variants["ql"])
+    paper = paper_block.robust
     assert not any(v["monotone"] for v in paper.values())
     assert all(v["worst_plant"]["gain"] == 1.25 and v["worst_plant"]["damping"] == 0.5 for v in paper.values())
+    # Why (the scenario's comment): monotone on the nominal models (lifted sigma-bar < 1,
+    # as the paper's 0.95 on model (5)); the lifted sigma-bar of the worst plant is > 1
+    # too, not only the H-inf bound; with one parameter moved alone, x breaks at pole
+    # frequency -15 % only, y at half the damping (the largest), +25 % gain and +15 %
+    # frequency. The lifted value is below the bound (an upper bound for Q/L) by at most
+    # 10 % here (the bound is a sup over all frequencies, the record is 503 samples).
+    assert all(a["sigma_bar"] < 1.0 for a in paper_block.analysis.values())
+    assert all(v["worst_sigma_bar"] > 2.0 for v in paper.values())
+    one = {ax: {(k, e): r["sigma_bar"] for k, ends in v["one_at_a_time"].items() for e, r in ends.items()}
+           for ax, v in paper.items()}
+    assert {ke for ke, s in one["x"].items() if s >= 1.0} == {("frequency", "0.85")}
+    assert {ke for ke, s in one["y"].items() if s >= 1.0} == {("damping", "0.5"), ("gain", "1.25"),
+                                                             ("frequency", "1.15")}
+    assert max(one["y"], key=one["y"].get) == ("damping", "0.5")
+    for v in paper.values():
+        for ends in v["one_at_a_time"].values():
+            for r in ends.values():
+                assert r["sigma_bar"] <= r["frequency_bound"] * (1 + 1e-9) and r["sigma_bar"] > 0.9 * r["frequency_bound"]
     with pytest.raises(ValueError, match=r"require_monotone: .* on channel [xy] for plant \{'gain': 1.25"):
         make({**variants["ql"], "require_monotone": True})

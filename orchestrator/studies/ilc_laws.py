@@ -124,20 +124,45 @@ def robust_report(law, models, n: int, *, uncertainty: dict | None, samples: int
     -------
     dict
         channel name -> {worst_sigma_bar, worst_plant, worst_frequency_bound,
-        n_plants, n_lifted, monotone}.
+        n_plants, n_lifted, monotone}; with ``uncertainty`` also
+        ``n_bound_below_1`` (plants of the grid whose frequency-domain bound
+        is < 1, certified where that bound is an upper bound of sigma-bar) and
+        ``one_at_a_time``: per parameter and end of its range, the lifted
+        sigma-bar and the bound of the plant with that parameter alone moved
+        (the others nominal), which says which parameter breaks a design.
     """
     from controllers.ilc.analysis import PlantSet, robust_convergence
     out = {}
     for j, m in enumerate(models):
+        sj = None if sopdt is None else sopdt[j]
         if uncertainty:
-            plants = PlantSet(dict(uncertainty), int(samples)).plants(m, None if sopdt is None else sopdt[j])
+            plants = PlantSet(dict(uncertainty), int(samples)).plants(m, sj)
         else:
             plants = [({}, m)]
         r = robust_convergence(law, plants, n, channel=j, window=window, lifted_top=lifted_top)
-        out[names[j] if names else str(j)] = {
-            "worst_sigma_bar": r.worst_sigma_bar, "worst_plant": r.worst_plant,
-            "worst_frequency_bound": r.worst_frequency_bound, "n_plants": r.n_plants,
-            "n_lifted": r.n_lifted, "monotone": r.monotone}
+        rep = {"worst_sigma_bar": r.worst_sigma_bar, "worst_plant": r.worst_plant,
+               "worst_frequency_bound": r.worst_frequency_bound, "n_plants": r.n_plants,
+               "n_lifted": r.n_lifted, "monotone": r.monotone}
+        if uncertainty:
+            bounds = [p["frequency_bound"] for p in r.per_plant if p["frequency_bound"] is not None]
+            rep["n_bound_below_1"] = sum(b < 1.0 for b in bounds) if bounds else None
+            rep["one_at_a_time"] = _one_at_a_time(law, m, sj, n, dict(uncertainty), j, window)
+        out[names[j] if names else str(j)] = rep
+    return out
+
+
+def _one_at_a_time(law, model, sopdt, n: int, uncertainty: dict, channel: int, window) -> dict:
+    """``{parameter: {str(end): {sigma_bar, frequency_bound}}}`` for each end of each
+    parameter's range with the other parameters nominal (1 = nominal)."""
+    from controllers.ilc.analysis import PlantSet, robust_convergence
+    out = {}
+    for k, ends in uncertainty.items():
+        out[k] = {}
+        for v in dict.fromkeys(ends):                 # both ends, once if they are equal
+            one = PlantSet({k: [v, v]}, 2).plants(model, sopdt)
+            r = robust_convergence(law, one, n, channel=channel, window=window)
+            out[k][str(v)] = {"sigma_bar": r.worst_sigma_bar,
+                              "frequency_bound": r.worst_frequency_bound}
     return out
 
 
