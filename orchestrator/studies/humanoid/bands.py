@@ -415,7 +415,7 @@ def bands_markdown(doc: dict, figures: list[Path], out: Path) -> str:
                     parts.append(f"{num.label} {_fmt(ea['median'], num)} -> "
                                  f"{_fmt(eb['median'], num)}{(' ' + num.unit) if num.unit else ''}")
             lines.append(f"- {camp}: " + "; ".join(parts) + ".")
-        lines += ["", "The three effects are switched on together here; their separate "
+        lines += ["", "The effects are switched on together here; their separate "
                   "shares are not measured by this sweep.", ""]
     lines += ["## Figures", ""]
     for f in figures:
