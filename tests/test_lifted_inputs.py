@@ -166,3 +166,19 @@ def test_a_qbar_zero_on_the_grid_gives_an_infinite_inverse_without_a_warning():
     w = np.linspace(0, np.pi, 65)
     assert fc.qbar_inverse[0] == np.inf and fc.q_magnitude[0] == 0.0
     np.testing.assert_allclose(fc.qbar_inverse[1:], 1 / (2 * np.sin(w[1:] / 2)), rtol=1e-12)
+
+
+def test_a_worker_start_does_not_import_python_control():
+    """Every study module and the engine load without python-control (and the matplotlib
+    it imports): 0.6-1.2 CPU-s of each sweep worker's start (bench/bench_sweep.py). The
+    type check in ``as_ba`` reads it from sys.modules instead; a control model passed in
+    still works (the test above)."""
+    import subprocess
+    import sys
+    code = ("import sys; from orchestrator.scenario import registry; "
+            "import orchestrator.campaigns.campaign, orchestrator.running.engine; "
+            "registry.discover(studies=True); "
+            "print(sorted(m for m in ('control', 'matplotlib.pyplot') if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == "[]"

@@ -10,16 +10,19 @@ time-invariant filters the singular value tends to
 """
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import linalg, signal
 from scipy.sparse.linalg import ArpackNoConvergence, svds
 
-try:  # python-control is a declared dependency; keep the import local to the types
-    import control
-except ImportError:  # pragma: no cover
-    control = None
+
+def _loaded_control():
+    """python-control if it is imported, else None. A control.TransferFunction can only
+    come from a loaded python-control, so the type check never needs to import it
+    (0.9 s with the matplotlib it pulls in: every worker and CLI start paid it)."""
+    return sys.modules.get("control")
 
 
 def as_ba(system) -> tuple[np.ndarray, np.ndarray]:
@@ -39,6 +42,7 @@ def as_ba(system) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(system, tuple) and len(system) == 2:
         b, a = (np.atleast_1d(np.asarray(x, dtype=float)) for x in system)
         return b, a
+    control = _loaded_control()
     if control is not None and isinstance(system, (control.TransferFunction, control.StateSpace)):
         if system.isctime(strict=True):
             raise ValueError("system must be discrete-time (dt > 0 or True); got a continuous-time model")
