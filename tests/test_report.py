@@ -26,6 +26,7 @@ def _proc(ctx):
     fig, ax = plt.subplots()
     ax.plot([0, 1])
     save_figure(fig, ctx.rundir.plots_dir / "own.png", dpi=50)
+    (ctx.rundir.path / "levels.md").write_text("| level | unit |\n|---|---|\n| 2 | m |\n")
     return {"level": 2.0}
 
 
@@ -107,6 +108,10 @@ def test_cosim_report_on_a_study_reruns_its_report_stage_and_skips_procedures(st
     assert (study / "learn/plots/learning_curve.png").is_file()
     proc = (study / "proc/report.md").read_text()
     assert "![own](plots/own.png)" in proc and "Note" not in proc
+    # a procedure has no trials: no stop reason or best trial, but the table it wrote
+    assert "- stage kind test_report_proc (a procedure, no campaign trials)" in proc
+    assert "stopped because" not in proc and "best trial" not in proc
+    assert "## levels\n\n| level | unit |\n|---|---|\n| 2 | m |" in proc
     learn = (study / "learn/report.md").read_text()
     assert "| trial | error [rad] | status |" in learn and "best trial: 1 (error 250 mrad)" in learn
 

@@ -235,11 +235,21 @@ def _run_report(rd: RunDir, spec, figures: list[str]) -> list[Path]:
     # figures a stage procedure drew itself (plots/ of a stage without trials)
     written += [p for p in sorted(rd.plots_dir.glob("*.png")) if p not in written]
     lines = [f"# {summary['scenario']}" + (f" / {summary['stage']}" if summary.get("stage") else ""),
-             "", f"- trials: {len(trials)}, stopped because: {summary.get('stopped_because')}",
-             f"- best trial: {summary.get('best_trial')} "
-             f"(error {_fmt(summary.get('best_error'), unit)})",
-             f"- wall time: {summary.get('wall_time_s', 0):.1f} s",
-             f"- scenario sha256: {manifest.get('scenario_sha256', '?')}", ""]
+             ""]
+    procedure = not trials and summary.get("kind") not in (None, "campaign")
+    if procedure:          # a stage procedure: no trials, so no stop reason or best trial
+        lines += [f"- stage kind {summary['kind']} (a procedure, no campaign trials): "
+                  f"{summary.get('status', '?')}"]
+    else:
+        lines += [f"- trials: {len(trials)}, stopped because: {summary.get('stopped_because')}",
+                  f"- best trial: {summary.get('best_trial')} "
+                  f"(error {_fmt(summary.get('best_error'), unit)})"]
+    lines += [f"- wall time: {summary.get('wall_time_s', 0):.1f} s",
+              f"- scenario sha256: {manifest.get('scenario_sha256', '?')}", ""]
+    if procedure:          # the tables it wrote itself (compare_laws.md, ...), inline
+        for md in sorted(rd.path.glob("*.md")):
+            if md.name != "report.md":
+                lines += [f"## {md.stem}", "", md.read_text().rstrip(), ""]
     if trials:
         lines += [f"| trial | error [{unit}] | status |", "|---|---|---|"]
         for t in trials:
