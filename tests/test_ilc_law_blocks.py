@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import yaml
 import pytest
 
 from orchestrator.campaigns.campaign import BlockContext
@@ -73,7 +74,10 @@ def test_compare_laws_settings_errors_name_file_line_and_key(tmp_path):
     from orchestrator.studies.compare_laws import _variants
     st = [s for s in scen.stages if s.name == "compare"][0]
     ctx = StageContext(st, st.scenario, None, {}, None)
-    with pytest.raises(ValueError, match=rf"{p}:\d+: stages\[compare\]\.settings\.laws\[3\]\.settings: "
+    laws = next(st for st in yaml.safe_load(text)["stages"] if st["name"] == "compare")[
+        "settings"]["laws"]
+    i = next(k for k, law in enumerate(laws) if law["settings"].get("law") == "gradient")
+    with pytest.raises(ValueError, match=rf"{p}:\d+: stages\[compare\]\.settings\.laws\[{i}\]\.settings: "
                                          r"unknown key\(s\) 'gama' \(did you mean 'gamma'\?\)"):
         _variants(ctx, st.settings)
 
