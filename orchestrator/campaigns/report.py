@@ -28,6 +28,7 @@ import numpy as np
 from ..scenario import registry
 from .plotstyle import pyplot, series_style
 from .rundir import RunDir
+from .stage_graph import CAMPAIGN_KINDS
 
 #: members of a replicated signal drawn in its figure (all are in the trial file)
 MAX_MEMBERS = 3
@@ -236,7 +237,7 @@ def _run_report(rd: RunDir, spec, figures: list[str]) -> list[Path]:
     written += [p for p in sorted(rd.plots_dir.glob("*.png")) if p not in written]
     lines = [f"# {summary['scenario']}" + (f" / {summary['stage']}" if summary.get("stage") else ""),
              ""]
-    procedure = not trials and summary.get("kind") not in (None, "campaign")
+    procedure = not trials and summary.get("kind") not in (None, *CAMPAIGN_KINDS)
     if procedure:          # a stage procedure: no trials, so no stop reason or best trial
         lines += [f"- stage kind {summary['kind']} (a procedure, no campaign trials): "
                   f"{summary.get('status', '?')}"]
