@@ -318,10 +318,6 @@ def robot_models(info: dict, robots: dict) -> dict:
     stages = {st.name: st for st in scen.stages}
     return {r: robot_model_text(realistic_effects(stages[st["report"]].scenario or scen))
             for r, st in robots.items() if st.get("report") in stages}
-    for line in text.splitlines():
-        if line.startswith("Robot model: "):
-            return line.removeprefix("Robot model: ").split(". Effects, magnitudes")[0]
-    return None
 
 
 def _entry(vals) -> dict:
